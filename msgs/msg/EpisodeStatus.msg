@@ -1,0 +1,30 @@
+# Progress of the current episode, published by sim_bridge_node (transient local).
+
+uint8 STATE_IDLE=0
+uint8 STATE_RUNNING=1
+uint8 STATE_SUCCESS=2
+uint8 STATE_STEP_LIMIT=3
+uint8 STATE_ERROR=4
+
+uint16 NONE=0
+uint16 INVALID_TRAJECTORY=1
+uint16 UNKNOWN_TASK=2
+uint16 EXECUTION_FAILED=3
+uint16 UPSTREAM_FAILURE=4
+uint16 UNKNOWN=99
+
+# stamp: simulation time of this status.
+std_msgs/Header header
+string episode_id
+string task
+uint32 variation
+uint32 seed
+# Keypose steps executed so far, and the limit that ends the episode.
+uint32 step
+uint32 step_limit
+# Episode state (STATE_*); success is true exactly when state is STATE_SUCCESS.
+uint8 state
+bool success
+# Error of the latest request (constants above); NONE when it was accepted.
+uint16 error_code
+string error_msg

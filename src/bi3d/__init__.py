@@ -1,0 +1,9 @@
+"""bi3d: ROS-free core of the bimanual 3D diffusion-policy stack.
+
+Subpackages: ``sim`` (PyBullet scene, cameras, tasks, experts), ``planning`` (IK,
+collision world, RRTConnect, time parameterisation), ``policy`` (Bi3D Diffuser Actor,
+PerAct baseline, training), ``data`` (keyposes, bag <-> dataset), ``eval`` (metrics).
+Nothing in this package imports rclpy or ROS message modules.
+"""
+
+__version__ = "0.1.0"
