@@ -41,7 +41,7 @@ if ! stage_done deps "$deps_hash"; then
   # include folders; point them at this interpreter's so interface packages build.
   py_include="$("$VPY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
   np_include="$("$VPY" -c 'import numpy; print(numpy.get_include())')"
-  grep -rlZ --include='*.cmake' '/opt/python/cp3' "$VENV/share" 2>/dev/null \
+  { grep -rlZ --include='*.cmake' '/opt/python/cp3' "$VENV/share" 2>/dev/null || true; } \
     | xargs -0 -r sed -i -E \
         -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/lib/python3\.[0-9]+/site-packages/numpy/_core/include#${np_include}#g" \
         -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/include/python3\.[0-9]+#${py_include}#g"
@@ -53,6 +53,7 @@ msgs_hash="$(inputs_hash msgs/CMakeLists.txt msgs/package.xml msgs/msg/*.msg msg
 if ! stage_done msgs "$msgs_hash"; then
   log "building bi3d_msgs"
   build_dir="$VENV/.bi3d-build/msgs"
+  mkdir -p "$build_dir"
   export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
   cmake -S "$ROOT/msgs" -B "$build_dir" -DCMAKE_BUILD_TYPE=Release \
     -DCMAKE_PREFIX_PATH="$VENV" -DCMAKE_INSTALL_PREFIX="$VENV" \
