@@ -1,0 +1,1 @@
+"""Demo data: keypose extraction (and, later, bag <-> dataset conversion)."""

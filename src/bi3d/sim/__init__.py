@@ -1,0 +1,1 @@
+"""ROS-free bimanual simulator: scene, cameras, tasks, scripted experts."""

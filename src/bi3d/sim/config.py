@@ -1,0 +1,68 @@
+"""Validated configuration dataclasses of the simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from bi3d.types import CAMERA_NAMES
+
+RENDERERS = ("tiny", "opengl")
+GRASP_MODES = ("auto", "friction", "attach")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Which cameras render, at what size and with which PyBullet renderer.
+
+    ``renderer``: "tiny" (ER_TINY_RENDERER, CPU, default) or "opengl"
+    (ER_BULLET_HARDWARE_OPENGL, needs a GUI or the EGL plugin).
+    """
+
+    image_size: int = 256
+    names: tuple[str, ...] = CAMERA_NAMES
+    renderer: str = "tiny"
+    near: float = 0.01
+    far: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.image_size not in (64, 128, 256, 512):
+            raise ValueError(f"image_size={self.image_size}: use 128 or 256 (64, 512 also work)")
+        unknown = [n for n in self.names if n not in CAMERA_NAMES]
+        if unknown:
+            raise ValueError(f"unknown cameras {unknown}; valid names are {list(CAMERA_NAMES)}")
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"renderer={self.renderer!r}: use one of {list(RENDERERS)}")
+        if not 0.0 < self.near < self.far:
+            raise ValueError(f"need 0 < near < far, got near={self.near} far={self.far}")
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Physics settings of a ``BimanualScene``.
+
+    ``grasp_mode``: "auto" attaches a fixed constraint on close only for objects whose
+    task marks them as not holdable by friction; "friction" never attaches; "attach"
+    attaches whatever a closed hand touches.
+    """
+
+    gui: bool = False
+    time_step: float = 1.0 / 240.0
+    substeps_per_frame: int = 4  # 240 Hz physics, 60 Hz control/recording
+    finger_force: float = 20.0  # N per finger (FIELD-NOTES: holds cubes, bottle, ball)
+    grasp_mode: str = "auto"
+    cameras: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.time_step <= 0.01:
+            raise ValueError(f"time_step={self.time_step}: use 1/240 s (at most 0.01 s)")
+        if self.substeps_per_frame < 1:
+            raise ValueError("substeps_per_frame must be >= 1 (4 gives 60 Hz control)")
+        if self.finger_force <= 0:
+            raise ValueError("finger_force must be positive (20 N holds small objects)")
+        if self.grasp_mode not in GRASP_MODES:
+            raise ValueError(f"grasp_mode={self.grasp_mode!r}: use one of {list(GRASP_MODES)}")
+
+    @property
+    def frame_dt(self) -> float:
+        """Seconds of sim time per control frame."""
+        return self.time_step * self.substeps_per_frame

@@ -1,0 +1,18 @@
+"""The task suite (PerAct2's bimanual tasks, simplified geometry) and its registry."""
+
+from __future__ import annotations
+
+from bi3d.sim.tasks.base import Task
+from bi3d.sim.tasks.lift import LiftBall, LiftTray
+
+TASKS: dict[str, type[Task]] = {t.name: t for t in (LiftTray, LiftBall)}
+
+
+def make_task(name: str) -> Task:
+    """A fresh task instance; ``ValueError`` lists the valid names."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; valid tasks: {sorted(TASKS)}")
+    return TASKS[name]()
+
+
+__all__ = ["TASKS", "Task", "make_task"]
