@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer="bi3d developers",
     maintainer_email="bi3d@example.org",
-    description="rclpy policy server for Bi3D Diffuser Actor and PerAct2: observation in, bimanual keypose out.",
+    description=(
+        "rclpy policy server (Bi3D Diffuser Actor, PerAct2): observation in, keypose out."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": [f"{PACKAGE} = {PACKAGE}.node:main"]},
 )

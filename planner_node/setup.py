@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer="bi3d developers",
     maintainer_email="bi3d@example.org",
-    description="rclpy node over the bi3d bimanual OMPL RRTConnect planner: keypose in, joint trajectory out.",
+    description=(
+        "rclpy node over the bimanual OMPL RRTConnect planner: keypose in, trajectory out."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": [f"{PACKAGE} = {PACKAGE}.node:main"]},
 )

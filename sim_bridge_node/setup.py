@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer="bi3d developers",
     maintainer_email="bi3d@example.org",
-    description="rclpy node over the bi3d PyBullet bimanual simulator: observations, cameras, episodes.",
+    description=(
+        "rclpy node over the bi3d PyBullet bimanual simulator: observations, cameras, episodes."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": [f"{PACKAGE} = {PACKAGE}.node:main"]},
 )

@@ -1,0 +1,47 @@
+"""DDS environment defaults: keep discovery and data on loopback unless the user opts out.
+
+Must run before ``rclpy.init()``, because the RMW reads these variables when it creates the
+participant. Values the user already set are never overwritten.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import MutableMapping
+from importlib import resources
+from pathlib import Path
+
+DISCOVERY_RANGE_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+RMW_VAR = "RMW_IMPLEMENTATION"
+
+
+def fastdds_profile_path() -> Path:
+    """Path of the project's Fast DDS profile (shared memory + UDP on 127.0.0.1 only)."""
+    return Path(str(resources.files("bi3d_ros") / "resources" / "fastdds_localhost.xml"))
+
+
+def network_defaults() -> dict[str, str]:
+    """The variables bi3d sets when they are unset, and their values."""
+    return {
+        DISCOVERY_RANGE_VAR: "LOCALHOST",
+        PROFILE_VARS[0]: str(fastdds_profile_path()),
+        RMW_VAR: "rmw_fastrtps_cpp",
+    }
+
+
+def apply_network_defaults(environ: MutableMapping[str, str] | None = None) -> dict[str, str]:
+    """Set the defaults in ``environ`` (``os.environ`` by default) where the user has not.
+
+    A profile given through either Fast DDS variable counts as the user's choice.
+    Returns the variables that were set by this call.
+    """
+    env = os.environ if environ is None else environ
+    applied: dict[str, str] = {}
+    for name, value in network_defaults().items():
+        if name == PROFILE_VARS[0] and any(env.get(v) for v in PROFILE_VARS):
+            continue
+        if not env.get(name):
+            env[name] = value
+            applied[name] = value
+    return applied

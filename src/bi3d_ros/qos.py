@@ -1,0 +1,43 @@
+"""QoS profile of every bi3d topic, chosen per topic (DESIGN.md, Topics)."""
+
+from __future__ import annotations
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+# Observations drive one policy step each: none may be lost, but only the latest matter.
+OBSERVATION = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=2,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# Camera images and joint states are for viewers and recording: latest wins.
+SENSOR = qos_profile_sensor_data
+# Commands (keyposes, trajectories): reliable with a small queue.
+COMMAND = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# Status topics: a late joiner sees the last status at once.
+STATUS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+# What a recorder uses for status topics: transient local to receive the latest, and a
+# deeper queue so bursts of statuses are not lost.
+STATUS_RECORDER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=50,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)

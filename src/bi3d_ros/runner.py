@@ -1,0 +1,53 @@
+"""Process entry for every bi3d node: DDS defaults, init, spin, clean shutdown (Jazzy idioms)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable
+
+from bi3d_ros.dds import apply_network_defaults
+
+
+def run_node(node_factory: Callable[[], object], args: list[str] | None = None) -> int:
+    """Create the node from ``node_factory`` and spin it until Ctrl-C, SIGTERM or shutdown.
+
+    ``node_factory`` may return an object with a ``close()`` method (called before the node
+    is destroyed) to release resources such as an open bag. Returns a process exit code.
+    """
+    apply_network_defaults()  # before rclpy.init(): the RMW reads these when it starts
+    import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.node import Node
+
+    rclpy.init(args=sys.argv if args is None else args)
+    node: Node | None = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = node_factory()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:  # SIGINT can surface as "context is not valid" during spin
+        if rclpy.ok():
+            raise
+    finally:
+        executor.shutdown()
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def message_class(type_name: str) -> type:
+    """``pkg/msg/Name`` -> the rclpy message class (rosidl_runtime_py is not in the wheels)."""
+    try:
+        package, kind, name = type_name.split("/")
+    except ValueError:
+        raise ValueError(f"type name must look like pkg/msg/Name, got {type_name!r}") from None
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)

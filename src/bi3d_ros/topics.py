@@ -1,0 +1,60 @@
+"""Names, types and QoS of the bi3d topics (DESIGN.md, Topics).
+
+Names are relative, so they resolve under the node namespace (``/bi3d`` by default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.qos import QoSProfile
+
+from bi3d.types import CAMERA_NAMES
+from bi3d_ros import qos
+
+NAMESPACE = "/bi3d"
+
+OBSERVATION = "observation"
+JOINT_STATES = "joint_states"
+KEYPOSE = "keypose"
+JOINT_TRAJECTORY = "joint_trajectory"
+PLAN_STATUS = "plan_status"
+EPISODE_STATUS = "episode_status"
+POLICY_STATUS = "policy_status"
+RESET_EPISODE = "reset_episode"
+
+
+def camera_topic(camera: str, stream: str) -> str:
+    """``cameras/<camera>/<stream>`` with stream one of rgb, depth, camera_info."""
+    if stream not in ("rgb", "depth", "camera_info"):
+        raise ValueError(f"unknown camera stream {stream!r}; use rgb, depth or camera_info")
+    return f"cameras/{camera}/{stream}"
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """A topic's relative name, its ROS type name (``pkg/msg/Name``) and its QoS."""
+
+    name: str
+    type_name: str
+    qos: QoSProfile
+
+
+def all_topics(cameras: tuple[str, ...] = CAMERA_NAMES) -> list[TopicSpec]:
+    """Every topic of the stack: what the recorder records and replay replays."""
+    specs = [
+        TopicSpec(OBSERVATION, "bi3d_msgs/msg/Observation", qos.OBSERVATION),
+        TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", qos.SENSOR),
+        TopicSpec(KEYPOSE, "bi3d_msgs/msg/BimanualKeypose", qos.COMMAND),
+        TopicSpec(JOINT_TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", qos.COMMAND),
+        TopicSpec(PLAN_STATUS, "bi3d_msgs/msg/PlanStatus", qos.STATUS),
+        TopicSpec(EPISODE_STATUS, "bi3d_msgs/msg/EpisodeStatus", qos.STATUS),
+        TopicSpec(POLICY_STATUS, "bi3d_msgs/msg/PolicyStatus", qos.STATUS),
+    ]
+    for cam in cameras:
+        specs += [
+            TopicSpec(camera_topic(cam, "rgb"), "sensor_msgs/msg/Image", qos.SENSOR),
+            TopicSpec(camera_topic(cam, "depth"), "sensor_msgs/msg/Image", qos.SENSOR),
+            TopicSpec(camera_topic(cam, "camera_info"), "sensor_msgs/msg/CameraInfo", qos.SENSOR),
+        ]
+    return specs
