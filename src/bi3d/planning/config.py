@@ -1,0 +1,92 @@
+"""Typed planner configuration; every field is validated with a message that says how to fix it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of one ``BimanualPlanner`` (planner_node exposes the first four as parameters).
+
+    time_budget: seconds RRTConnect may search before NO_PATH.
+    checking_resolution: joint-space step (rad, Euclidean over 14-D) between collision
+        checks along every motion; FIELD-NOTES: OMPL's default ~0.19 rad misses thin contacts.
+    velocity_scaling, acceleration_scaling: fractions (0, 1] of the Panda's limits.
+    seed: seeds OMPL's RNG, IK restarts and shortcutting; same seed + input = same plan.
+    ik_restarts: random restarts per arm after the attempt from the current joints.
+    ik_solutions: collision-free-goal attempts: how many IK solutions per arm to try when
+        the first goal configuration collides.
+    simplify_shortcuts: random shortcut attempts after greedy vertex reduction.
+    sample_period: seconds between trajectory points (plus every segment end).
+    gripper_duration: seconds for the fingers to open or close after arrival.
+    contact_tolerance: penetration (m) tolerated as touching (sim contacts rest ~1 mm deep).
+    """
+
+    time_budget: float = 1.0
+    checking_resolution: float = 0.04
+    velocity_scaling: float = 1.0
+    seed: int = 0
+    ik_restarts: int = 20
+    ik_solutions: int = 4
+    acceleration_scaling: float = 1.0
+    simplify_shortcuts: int = 30
+    sample_period: float = 0.02
+    gripper_duration: float = 0.5
+    contact_tolerance: float = 1e-3
+
+    def __post_init__(self) -> None:
+        errors = []
+
+        def check(ok: bool, text: str) -> None:
+            if not ok:
+                errors.append(text)
+
+        def finite(name: str) -> bool:
+            v = getattr(self, name)
+            return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+        check(
+            finite("time_budget") and 0 < self.time_budget <= 600,
+            f"time_budget={self.time_budget!r}: give the RRTConnect search time in seconds, "
+            "0 < t <= 600 (e.g. 1.0)",
+        )
+        check(
+            finite("checking_resolution") and 1e-3 <= self.checking_resolution <= 0.2,
+            f"checking_resolution={self.checking_resolution!r}: give the joint step between "
+            "collision checks in rad, 0.001..0.2 (0.04 recommended; larger misses contacts)",
+        )
+        for name in ("velocity_scaling", "acceleration_scaling"):
+            v = getattr(self, name)
+            check(
+                finite(name) and 0 < v <= 1,
+                f"{name}={v!r}: give a fraction of the Panda's limits, 0 < s <= 1 (e.g. 0.5)",
+            )
+        check(
+            isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
+            f"seed={self.seed!r}: give a non-negative integer",
+        )
+        for name, lo in (("ik_restarts", 0), ("ik_solutions", 1), ("simplify_shortcuts", 0)):
+            v = getattr(self, name)
+            check(
+                isinstance(v, int) and not isinstance(v, bool) and v >= lo,
+                f"{name}={v!r}: give an integer >= {lo}",
+            )
+        check(
+            finite("sample_period") and 1e-3 <= self.sample_period <= 0.5,
+            f"sample_period={self.sample_period!r}: give seconds between points, 0.001..0.5",
+        )
+        check(
+            finite("gripper_duration") and 0 < self.gripper_duration <= 10,
+            f"gripper_duration={self.gripper_duration!r}: give seconds, 0 < t <= 10",
+        )
+        check(
+            finite("contact_tolerance") and 0 <= self.contact_tolerance <= 0.01,
+            f"contact_tolerance={self.contact_tolerance!r}: give metres, 0..0.01",
+        )
+        if errors:
+            raise ValueError("invalid PlannerConfig: " + "; ".join(errors))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
