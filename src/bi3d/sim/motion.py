@@ -13,7 +13,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from bi3d.geometry import quaternion_angle
-from bi3d.sim.ik import PandaIK
+from bi3d.robot import ARMS
+from bi3d.sim.ik import IKError, PandaIK
 from bi3d.types import BimanualKeyposeData, Pose
 
 
@@ -56,6 +57,7 @@ class CartesianIKMotion:
     linear_speed: float = 0.3  # m/s peak
     angular_speed: float = 1.2  # rad/s peak
     min_duration: float = 0.4  # s
+    waypoint_tolerance_m: float = 0.015
 
     def duration(self, starts: tuple[Pose, Pose], goals: tuple[Pose, Pose]) -> float:
         pairs = list(zip(starts, goals, strict=True))
@@ -80,7 +82,13 @@ class CartesianIKMotion:
             seed = start_q[7 * a:7 * a + 7]
             for t in range(n):
                 target = Pose(p0 + s[t] * (p1 - p0), quats[t])
-                seed = self.ik.solve_or_raise(a, target, seed)
+                if t == n - 1:
+                    seed = self.ik.solve_or_raise(a, target, seed)
+                else:  # waypoints only guide the path; a few mm off the line is fine
+                    seed, ep, er = self.ik.solve(a, target, seed)
+                    if ep > self.waypoint_tolerance_m or er > 0.1:
+                        raise IKError(f"{ARMS[a]} arm leaves its straight line by "
+                                      f"{ep * 1000:.0f} mm near {np.round(target.position, 3)}")
                 q[t, 7 * a:7 * a + 7] = seed
         qd = np.gradient(np.vstack([start_q, q]), frame_dt, axis=0)[1:]
         qd[-1] = 0.0

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from bi3d.sim.tasks.base import Task
-from bi3d.sim.tasks.lift import LiftBall, LiftTray
+from bi3d.sim.tasks.lift import LiftBall, LiftTray, PickLaptop, PickPlate
+from bi3d.sim.tasks.push import PushBox, PushButtons
 
-TASKS: dict[str, type[Task]] = {t.name: t for t in (LiftTray, LiftBall)}
+TASKS: dict[str, type[Task]] = {t.name: t for t in (
+    PushBox, LiftBall, PushButtons, PickPlate, PickLaptop, LiftTray)}
 
 
 def make_task(name: str) -> Task:

@@ -7,7 +7,15 @@ import pybullet as pb
 
 from bi3d.sim.bodies import BodySpec, Link, Prim
 from bi3d.sim.scene import BimanualScene
-from bi3d.sim.tasks.base import COLOURS, TABLE_Z, KeyposeBuilder, Task, offset, top_down
+from bi3d.sim.tasks.base import (
+    COLOURS,
+    TABLE_Z,
+    KeyposeBuilder,
+    Task,
+    offset,
+    side_grasp,
+    top_down,
+)
 from bi3d.types import BimanualKeyposeData
 
 LIFT_HEIGHT = 0.2
@@ -114,3 +122,93 @@ class LiftBall(_LiftTask):
         kb.add(offset(left, dy=-0.005), offset(right, dy=0.005), False, False)
         kb.add(offset(left, dy=-0.005, dz=LIFT_HEIGHT), offset(right, dy=0.005, dz=LIFT_HEIGHT))
         return kb.keyposes
+
+
+class _SideGraspLift(_LiftTask):
+    """A flat object on a pedestal, grasped at its ±y edges with horizontal approaches.
+
+    The pedestal leaves the edges overhanging so the fingers close vertically on them.
+    """
+
+    pedestal_h = 0.07
+    edge_y = 0.15  # half width along y where the hands grasp
+    grip_depth = 0.025  # how far the TCP reaches in from the edge
+
+    def _pedestal(self, scene: BimanualScene, xy: np.ndarray) -> None:
+        scene.add_body(BodySpec("pedestal", [Link("base", [Prim(
+            "box", (0.1, 0.1, self.pedestal_h), rgba=(0.35, 0.3, 0.25, 1))], mass=1.0)],
+            (xy[0], xy[1], TABLE_Z + self.pedestal_h / 2), fixed_base=True, graspable=False))
+
+    def grasp_height(self, p: np.ndarray) -> float:
+        return float(p[2])
+
+    def expert_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
+        p = scene.body_pose(self.obj).position
+        z = self.grasp_height(p)
+        y_in = self.edge_y - self.grip_depth
+        left = side_grasp((p[0], p[1] + y_in, z), approach=(0, -1, 0), finger_axis=(0, 0, 1))
+        right = side_grasp((p[0], p[1] - y_in, z), approach=(0, 1, 0), finger_axis=(0, 0, 1))
+        kb = KeyposeBuilder(scene)
+        kb.add(offset(left, dy=0.1, dz=0.05), offset(right, dy=-0.1, dz=0.05))
+        kb.add(offset(left, dy=0.1), offset(right, dy=-0.1))
+        kb.add(left, right, False, False)
+        kb.add(offset(left, dz=LIFT_HEIGHT), offset(right, dz=LIFT_HEIGHT))
+        return kb.keyposes
+
+
+class PickLaptop(_SideGraspLift):
+    """A closed laptop (base + hinged lid) lifted by both hands at its sides."""
+
+    name = "pick_laptop"
+    colours = ("blue", "red", "green", "purple", "yellow")
+    num_variations = len(colours)
+    obj = "laptop"
+    half_x, base_h, lid_h = 0.11, 0.02, 0.01
+
+    def instruction_templates(self, variation: int) -> list[str]:
+        c = self.colours[variation]
+        return [f"pick up the {c} laptop", f"lift the {c} notebook with both hands",
+                f"grasp the {c} laptop at its sides and lift it"]
+
+    def _build(self, scene: BimanualScene) -> None:
+        rgba = COLOURS[self.colours[self.variation]]
+        xy = np.array([0.5 + self.jitter(0.03), self.jitter(0.04)])
+        self._pedestal(scene, xy)
+        w, hx = 2 * self.edge_y, self.half_x
+        base = Link("base", [Prim("box", (2 * hx, w, self.base_h), rgba=rgba)], mass=0.6)
+        # The lid's hinge runs along y at the back edge; closed it lies on the base.
+        lid = Link("lid", [Prim("box", (2 * hx, w, self.lid_h), (-hx, 0, self.lid_h / 2),
+                                rgba=(0.2, 0.2, 0.2, 1))], mass=0.2, parent="base",
+                   joint="revolute", origin_xyz=(hx, 0, self.base_h / 2), axis=(0, 1, 0),
+                   limits=(-1.9, 0.0))
+        z = TABLE_Z + self.pedestal_h + self.base_h / 2 + 0.001
+        scene.add_body(BodySpec("laptop", [base, lid], (xy[0], xy[1], z),
+                                attach_on_grasp=True, passive_joint_force=2.0))
+
+    def grasp_height(self, p: np.ndarray) -> float:
+        return float(p[2] + (self.lid_h) / 2)
+
+
+class PickPlate(_SideGraspLift):
+    """A plate on a stand lifted by both hands at its rim."""
+
+    name = "pick_plate"
+    colours = ("yellow", "green", "blue", "red", "orange")
+    num_variations = len(colours)
+    obj = "plate"
+    edge_y = 0.12
+    thickness = 0.014
+
+    def instruction_templates(self, variation: int) -> list[str]:
+        c = self.colours[variation]
+        return [f"pick up the {c} plate", f"lift the {c} plate with both arms",
+                f"hold the {c} plate at its rim and lift it"]
+
+    def _build(self, scene: BimanualScene) -> None:
+        rgba = COLOURS[self.colours[self.variation]]
+        xy = np.array([0.5 + self.jitter(0.03), self.jitter(0.04)])
+        self._pedestal(scene, xy)
+        plate = Link("base", [Prim("cylinder", (self.thickness, self.edge_y), rgba=rgba)],
+                     mass=0.3)
+        z = TABLE_Z + self.pedestal_h + self.thickness / 2 + 0.001
+        scene.add_body(BodySpec("plate", [plate], (xy[0], xy[1], z), attach_on_grasp=True))
