@@ -67,7 +67,7 @@ if ! stage_done msgs "$msgs_hash"; then
 fi
 
 # 3. The project's own packages (editable: source edits need no reinstall).
-own_hash="$(inputs_hash src/pyproject.toml src/setup.py \
+own_hash="$(inputs_hash src/pyproject.toml src/setup.py src/setup.cfg src/package.xml \
   sim_bridge_node/setup.py bi3d_policy_node/setup.py planner_node/setup.py)$deps_hash"
 if ! stage_done own "$own_hash"; then
   log "installing bi3d, bi3d_ros and the node packages"

@@ -1,5 +1,10 @@
-# Shim so colcon's setup.py-based Python package support builds this package too;
-# all metadata lives in pyproject.toml.
+# Metadata lives in pyproject.toml. This file adds the ament index marker and package.xml
+# so colcon builds the package as ament_python and `ros2 run bi3d <tool>` finds its tools.
 from setuptools import setup
 
-setup()
+setup(
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/bi3d"]),
+        ("share/bi3d", ["package.xml"]),
+    ],
+)

@@ -7,6 +7,7 @@ nodes do.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -62,7 +63,11 @@ class Recorder(Node):
 
     def close(self) -> None:
         self.bag.close()
-        self.get_logger().info(f"bag closed with {self.bag.message_count} messages")
+        text = f"bag {self.bag.path} closed with {self.bag.message_count} messages"
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # after Ctrl-C the context is gone and /rosout with it
+            print(f"[recorder] {text}", file=sys.stderr)
 
 
 def main() -> int:
