@@ -31,7 +31,14 @@ from bi3d.types import (
     PrimitiveShape,
     SceneObjectState,
 )
-from bi3d_msgs.msg import BimanualKeypose, CameraView, Observation, SceneObject
+from bi3d_msgs.msg import (
+    BimanualKeypose,
+    CameraView,
+    Observation,
+    PlanStatus,
+    PolicyStatus,
+    SceneObject,
+)
 
 WORLD_FRAME = "world"
 
@@ -380,4 +387,27 @@ def keypose_from_msg(msg: BimanualKeypose) -> BimanualKeyposeData:
         step=msg.step,
         policy_name=msg.policy_name,
         stamp=time_from_msg(msg.header.stamp),
+    )
+
+
+# --- status messages ------------------------------------------------------------------
+
+
+def plan_status_to_msg(error_code: int, error_msg: str, episode_id: str, step: int,
+                       stamp: float, planning_time: float = 0.0,
+                       trajectory_duration: float = 0.0) -> PlanStatus:
+    return PlanStatus(
+        header=header(stamp), episode_id=episode_id, step=step, error_code=int(error_code),
+        error_msg=error_msg, planning_time=float(planning_time),
+        trajectory_duration=float(trajectory_duration),
+    )
+
+
+def policy_status_to_msg(state: int, error_code: int, error_msg: str, stamp: float,
+                         policy_name: str = "", checkpoint: str = "", episode_id: str = "",
+                         step: int = 0, inference_time: float = 0.0) -> PolicyStatus:
+    return PolicyStatus(
+        header=header(stamp), state=int(state), policy_name=policy_name, checkpoint=checkpoint,
+        episode_id=episode_id, step=step, error_code=int(error_code), error_msg=error_msg,
+        inference_time=float(inference_time),
     )
