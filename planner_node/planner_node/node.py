@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import time
 
-from bi3d_msgs.msg import BimanualKeypose, Observation, PlanStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -18,6 +17,7 @@ from trajectory_msgs.msg import JointTrajectory
 from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
 from bi3d.types import JointStateData, SceneObjectState
+from bi3d_msgs.msg import BimanualKeypose, Observation, PlanStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
 from bi3d_ros.params import declare_float, declare_int

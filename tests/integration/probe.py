@@ -67,7 +67,8 @@ class TopicProbe:
         while len(self.messages(topic)) < count:
             if time.monotonic() > deadline:
                 raise AssertionError(
-                    f"got {len(self.messages(topic))} of {count} messages on {topic} in {timeout} s")
+                    f"got {len(self.messages(topic))} of {count} messages on {topic} "
+                    f"in {timeout} s")
             time.sleep(0.05)
         return self.messages(topic)
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bi3d_msgs.msg import BimanualKeypose, PlanStatus
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -14,6 +13,7 @@ from bi3d.geometry import matrix_to_quaternion
 from bi3d.planning import CollisionWorld
 from bi3d.planning.kinematics import PandaKinematics
 from bi3d.types import BimanualKeyposeData, JointStateData, Pose
+from bi3d_msgs.msg import BimanualKeypose, PlanStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
 
