@@ -103,33 +103,39 @@ class PandaKinematics:
         # Every Panda joint axis is +z of its frame; exploit that for a cheaper rotation.
         self._z_axes = bool(np.allclose(self._chain.axes, [0.0, 0.0, 1.0]))
 
-    def _frames(self, q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-        """World frames (4, 4) of the 7 joints (after their origin, before rotation), and TCP."""
-        t = self._base
-        frames = []
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint axes Z (7, 3) and origins P (7, 3) in world, and the TCP pose (4, 4)."""
+        t = self._base.copy()
+        z_axes = np.empty((robot.NUM_ARM_JOINTS, 3))
+        origins = np.empty((robot.NUM_ARM_JOINTS, 3))
+        cq, sq = np.cos(q), np.sin(q)
         for i in range(robot.NUM_ARM_JOINTS):
             t = t @ self._chain.origins[i]
-            frames.append(t)
-            rot = np.eye(4)
             if self._z_axes:
-                c, s = np.cos(q[i]), np.sin(q[i])
-                rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, -s, s, c
+                z_axes[i], origins[i] = t[:3, 2], t[:3, 3]
+                # Right-multiply by a rotation about local z: mix the first two columns.
+                c0, c1 = t[:, 0].copy(), t[:, 1].copy()
+                t[:, 0] = cq[i] * c0 + sq[i] * c1
+                t[:, 1] = cq[i] * c1 - sq[i] * c0
             else:
+                z_axes[i], origins[i] = t[:3, :3] @ self._chain.axes[i], t[:3, 3]
+                rot = np.eye(4)
                 rot[:3, :3] = _axis_rotation(self._chain.axes[i], q[i])
-            t = t @ rot
-        return frames, t @ self._chain.origins[-1]
+                t = t @ rot
+        return z_axes, origins, t @ self._chain.origins[-1]
 
     def tcp_transform(self, q: np.ndarray) -> np.ndarray:
         """TCP pose (4, 4) in world for joints q (7,)."""
-        return self._frames(np.asarray(q, dtype=np.float64))[1]
+        return self._frames(np.asarray(q, dtype=np.float64))[2]
 
     def tcp_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP pose (4, 4) and the geometric Jacobian (6, 7): rows vx vy vz wx wy wz (world)."""
-        frames, tcp = self._frames(np.asarray(q, dtype=np.float64))
+        z_axes, origins, tcp = self._frames(np.asarray(q, dtype=np.float64))
         jac = np.empty((6, robot.NUM_ARM_JOINTS))
-        p_tcp = tcp[:3, 3]
-        for i, f in enumerate(frames):
-            z = f[:3, :3] @ self._chain.axes[i]
-            jac[:3, i] = np.cross(z, p_tcp - f[:3, 3])
-            jac[3:, i] = z
+        r = tcp[:3, 3] - origins
+        # z x r, written out: np.cross is several times slower on small arrays.
+        jac[0] = z_axes[:, 1] * r[:, 2] - z_axes[:, 2] * r[:, 1]
+        jac[1] = z_axes[:, 2] * r[:, 0] - z_axes[:, 0] * r[:, 2]
+        jac[2] = z_axes[:, 0] * r[:, 1] - z_axes[:, 1] * r[:, 0]
+        jac[3:] = z_axes.T
         return tcp, jac

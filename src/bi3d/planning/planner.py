@@ -360,8 +360,9 @@ class BimanualPlanner:
             )
         first = np.concatenate([sols[0][0], sols[1][0]])
         tried: set[tuple[int, int]] = set()
-        # Widen the pool of IK solutions one arm at a time until a pair is collision-free.
+        # Widen the pool of IK solutions of the arms in collision until a pair is free.
         while True:
+            involved: set[int] = set()
             for a in range(len(sols[0])):
                 for b in range(len(sols[1])):
                     if (a, b) in tried:
@@ -370,8 +371,10 @@ class BimanualPlanner:
                     goal = np.concatenate([sols[0][a], sols[1][b]])
                     if self.world.is_valid(goal):
                         return goal
-            grown = [more(0), more(1)]
-            if not any(grown):
+                    bodies = {n for pair in self.world.collisions(goal) for n in pair}
+                    involved |= {i for i, arm in enumerate(robot.ARMS) if f"{arm}_arm" in bodies}
+            grown = [more(i) for i in sorted(involved or {0, 1})]
+            if not any(grown) and not (involved and any(more(i) for i in (0, 1))):
                 break
         raise _PlanFailedError(
             PlanResult(
