@@ -4,7 +4,7 @@
 string name
 # Colour image, encoding rgb8, height x width pixels.
 sensor_msgs/Image rgb
-# Depth along the optical axis, encoding 32FC1, metres; same size as rgb; NaN = no return.
+# Depth along the optical axis, encoding 32FC1, metres, finite; same size as rgb.
 sensor_msgs/Image depth
 # Pinhole intrinsics (k, p in pixels) of the optical frame; width/height match the images.
 sensor_msgs/CameraInfo info

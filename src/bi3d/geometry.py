@@ -47,12 +47,23 @@ def matrix_to_rotation_6d(matrix: np.ndarray) -> np.ndarray:
 
 
 def rotation_6d_to_matrix(rot6d: np.ndarray) -> np.ndarray:
-    """``(..., 6)`` -> ``(..., 3, 3)`` by Gram-Schmidt; any non-degenerate 6D input is valid."""
+    """``(..., 6)`` -> ``(..., 3, 3)`` by Gram-Schmidt; any 6D input gives a rotation.
+
+    Degenerate inputs (a zero first column, or a second column parallel to the first, as
+    an untrained network can produce) fall back to a fixed perpendicular axis instead of
+    returning a singular matrix.
+    """
     r = np.asarray(rot6d, dtype=np.float64)
     a1, a2 = r[..., 0:3], r[..., 3:6]
-    b1 = a1 / np.maximum(np.linalg.norm(a1, axis=-1, keepdims=True), _EPS)
+    n1 = np.linalg.norm(a1, axis=-1, keepdims=True)
+    b1 = np.where(n1 > _EPS, a1 / np.maximum(n1, _EPS), [1.0, 0.0, 0.0])
     a2 = a2 - np.sum(b1 * a2, axis=-1, keepdims=True) * b1
-    b2 = a2 / np.maximum(np.linalg.norm(a2, axis=-1, keepdims=True), _EPS)
+    n2 = np.linalg.norm(a2, axis=-1, keepdims=True)
+    # Fallback: the world axis least aligned with b1, made perpendicular to it.
+    axes = np.eye(3)[np.argmin(np.abs(b1), axis=-1)]
+    fallback = axes - np.sum(b1 * axes, axis=-1, keepdims=True) * b1
+    fallback /= np.linalg.norm(fallback, axis=-1, keepdims=True)
+    b2 = np.where(n2 > 1e-6, a2 / np.maximum(n2, _EPS), fallback)
     b3 = np.cross(b1, b2)
     return np.stack([b1, b2, b3], axis=-1)
 

@@ -57,3 +57,12 @@ def test_pose_matrix_round_trip(quats):
     p, q = geometry.matrix_to_pose(t)
     np.testing.assert_allclose(p, positions)
     assert np.all(geometry.quaternion_angle(q, quats) < 1e-7)
+
+
+def test_degenerate_rotation_6d_still_gives_a_rotation():
+    degenerate = np.array([[1.0, 0.0, 0.0, 2.0, 0.0, 0.0],  # parallel columns
+                           [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],  # zero first column
+                           [-0.577, 0.577, -0.577, -2e-8, 2e-8, -2e-8]])
+    m = geometry.rotation_6d_to_matrix(degenerate)
+    np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-9)
+    assert np.all(np.isfinite(geometry.rotation_6d_to_quaternion(degenerate)))

@@ -1,0 +1,128 @@
+"""bi3d_policy_node: Observation in, BimanualKeypose answering it out.
+
+A lifecycle node: ``configure`` loads the checkpoint (any bi3d policy: Bi3D Diffuser Actor
+or PerAct2), ``activate`` starts answering observations. With ``autostart`` (default) it
+configures and activates itself at start, as a lifecycle manager would. A missing or bad
+checkpoint leaves it unconfigured with the error on ``policy_status``; it keeps running,
+so fixing the ``checkpoint`` parameter and triggering configure again recovers it.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+
+from bi3d.policy.interface import CheckpointError, Policy
+from bi3d.policy.loading import load_policy, policy_inputs
+from bi3d.policy.observation_check import observation_problems
+from bi3d_msgs.msg import BimanualKeypose, Observation, PolicyStatus
+from bi3d_ros import conversions as conv
+from bi3d_ros import qos, topics
+from bi3d_ros.params import declare_value
+from bi3d_ros.runner import run_node
+
+
+class PolicyNode(LifecycleNode):
+    def __init__(self) -> None:
+        super().__init__("policy", namespace=topics.NAMESPACE)
+        declare_value(self, "checkpoint", "", "path of the policy checkpoint (.pt)")
+        declare_value(self, "device", "cpu", "torch device, e.g. cpu or cuda:0")
+        autostart = declare_value(self, "autostart", True,
+                                  "configure and activate at start", read_only=True)
+        self._policy: Policy | None = None
+        self._checkpoint = ""
+        self._active = False
+        self._status_pub = self.create_publisher(PolicyStatus, topics.POLICY_STATUS, qos.STATUS)
+        self._keypose_pub = self.create_publisher(BimanualKeypose, topics.KEYPOSE, qos.COMMAND)
+        self.create_subscription(Observation, topics.OBSERVATION, self._on_observation,
+                                 qos.OBSERVATION)
+        self._report(PolicyStatus.STATE_UNCONFIGURED, PolicyStatus.NONE, "starting")
+        if autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self.trigger_activate()
+
+    # --- lifecycle ----------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        path = self.get_parameter("checkpoint").value
+        device = self.get_parameter("device").value
+        if not path:
+            self._report(PolicyStatus.STATE_ERROR, PolicyStatus.MISSING_CHECKPOINT,
+                         "parameter 'checkpoint' is empty: give the path of a policy checkpoint")
+            return TransitionCallbackReturn.FAILURE
+        try:
+            policy = load_policy(path, device)
+        except CheckpointError as err:
+            code = (PolicyStatus.MISSING_CHECKPOINT if "does not exist" in str(err)
+                    else PolicyStatus.INVALID_CHECKPOINT)
+            self._report(PolicyStatus.STATE_ERROR, code, str(err), checkpoint=path)
+            return TransitionCallbackReturn.FAILURE
+        self._policy, self._checkpoint = policy, path
+        self.get_logger().info(f"loaded {policy.name} from {path}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = True
+        self._policy.reset()
+        self._report(PolicyStatus.STATE_READY, PolicyStatus.NONE, "ready")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._report(PolicyStatus.STATE_UNCONFIGURED, PolicyStatus.NONE, "deactivated")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._policy, self._checkpoint = None, ""
+        return TransitionCallbackReturn.SUCCESS
+
+    # --- serving ------------------------------------------------------------------
+    def _report(self, state: int, code: int, text: str, episode_id: str = "", step: int = 0,
+                inference_time: float = 0.0, checkpoint: str | None = None) -> None:
+        name = self._policy.name if self._policy is not None else ""
+        self._status_pub.publish(conv.policy_status_to_msg(
+            state, code, text, self.get_clock().now().nanoseconds * 1e-9, name,
+            self._checkpoint if checkpoint is None else checkpoint, episode_id, step,
+            inference_time))
+        if code != PolicyStatus.NONE:
+            self.get_logger().error(text)
+
+    def _on_observation(self, msg: Observation) -> None:
+        episode, step = msg.episode_id, msg.step
+        if not self._active or self._policy is None:
+            self._report(PolicyStatus.STATE_ERROR, PolicyStatus.MISSING_CHECKPOINT,
+                         "no policy loaded: set 'checkpoint' and configure the node",
+                         episode, step)
+            return
+        try:
+            obs = conv.observation_from_msg(msg)
+        except conv.MessageError as err:
+            self._report(PolicyStatus.STATE_READY, PolicyStatus.BAD_OBSERVATION, str(err),
+                         episode, step)
+            return
+        cameras, size = policy_inputs(self._policy)
+        problems = observation_problems(obs, cameras, size)
+        if problems:
+            self._report(PolicyStatus.STATE_READY, PolicyStatus.BAD_OBSERVATION,
+                         "; ".join(problems), episode, step)
+            return
+        if obs.step == 0:
+            self._policy.reset()  # a new episode
+        started = time.perf_counter()
+        try:
+            keypose = self._policy.predict(obs)
+        except Exception as err:  # a model failure must not take the server down
+            self._report(PolicyStatus.STATE_READY, PolicyStatus.INFERENCE_FAILED,
+                         f"{type(err).__name__}: {err}", episode, step)
+            return
+        elapsed = time.perf_counter() - started
+        keypose.stamp = self.get_clock().now().nanoseconds * 1e-9
+        self._keypose_pub.publish(conv.keypose_to_msg(keypose))
+        self._report(PolicyStatus.STATE_READY, PolicyStatus.NONE, "ok", episode, step, elapsed)
+
+
+def main() -> int:
+    return run_node(PolicyNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,35 @@
+"""Load any bi3d policy from its checkpoint: the checkpoint names which policy it holds."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from bi3d.policy.interface import CheckpointError, Policy, load_checkpoint
+
+
+def _load_bi3d(path: Path, device: str) -> Policy:
+    from bi3d.policy.policy import Bi3DPolicy
+
+    return Bi3DPolicy.load(path, device)
+
+
+# Policy name stored in the checkpoint -> loader. PerAct registers here too.
+LOADERS: dict[str, Callable[[Path, str], Policy]] = {"bi3d_diffuser_actor": _load_bi3d}
+
+
+def load_policy(path: str | Path, device: str = "cpu") -> Policy:
+    """The policy saved at ``path``; CheckpointError says what is wrong otherwise."""
+    path = Path(path)
+    name = load_checkpoint(path)["policy"]
+    loader = LOADERS.get(name)
+    if loader is None:
+        raise CheckpointError(
+            f"{path} holds a {name!r} policy; this build can load {sorted(LOADERS)}")
+    return loader(path, device)
+
+
+def policy_inputs(policy: Policy) -> tuple[tuple[str, ...], int]:
+    """(camera names, square input size in px) the policy reads from an observation."""
+    vision = policy.cfg.vision  # every bi3d policy config has a vision section
+    return tuple(vision.cameras), int(vision.image_size)

@@ -1,0 +1,119 @@
+"""bi3d_policy_node at topic level: an Observation in, a valid BimanualKeypose out; bad
+observations and missing checkpoints are reported on policy_status and the node lives on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bi3d.policy.config import (
+    DenoiserConfig,
+    DiffusionConfig,
+    LanguageConfig,
+    PolicyConfig,
+    VisionConfig,
+)
+from bi3d.policy.policy import Bi3DPolicy
+from bi3d.policy.synthetic import make_samples
+from bi3d_msgs.msg import BimanualKeypose, Observation, PolicyStatus
+from bi3d_ros import conversions as conv
+from bi3d_ros import qos, topics
+
+from .nodes import NodeProcess, wait_until
+from .probe import TopicProbe
+
+CAMERAS = ("front", "left_shoulder", "right_shoulder")
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A small untrained Bi3D policy with stats fitted on synthetic samples."""
+    cfg = PolicyConfig(
+        vision=VisionConfig(cameras=CAMERAS, image_size=64, backbone_channels=16,
+                            context_tokens=64),
+        language=LanguageConfig(backend="hash"),
+        denoiser=DenoiserConfig(width=48, heads=2, layers=1, context_layers=1),
+        diffusion=DiffusionConfig(),
+    )
+    policy = Bi3DPolicy(cfg)
+    policy.fit_stats(make_samples(4, seed=0, image_size=64, cameras=CAMERAS))
+    return policy.save(tmp_path_factory.mktemp("ckpt") / "tiny.pt")
+
+
+def _probe() -> TopicProbe:
+    probe = TopicProbe()
+    probe.subscribe(BimanualKeypose, topics.KEYPOSE, qos.COMMAND)
+    probe.subscribe(PolicyStatus, topics.POLICY_STATUS, qos.STATUS)
+    probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
+    return probe
+
+
+def _observation(seed: int, step: int, nan_depth: bool = False) -> Observation:
+    obs, _ = make_samples(1, seed=seed, image_size=64)[0]  # all five cameras
+    obs.episode_id, obs.step = "policy-test", step
+    if nan_depth:
+        obs.cameras[0].depth[10, 20] = np.nan
+    return conv.observation_to_msg(obs)
+
+
+def _status_for(probe: TopicProbe, step: int, timeout: float = 60.0) -> PolicyStatus:
+    def answered() -> list[PolicyStatus]:
+        return [s for s in probe.messages(topics.POLICY_STATUS)
+                if s.episode_id == "policy-test" and s.step == step]
+    wait_until(lambda: bool(answered()), timeout, f"policy_status for step {step}")
+    return answered()[-1]
+
+
+def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, checkpoint):
+    node = NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}"], tmp_path / "policy.log")
+    probe = _probe()
+    try:
+        probe.wait_for_subscribers(topics.OBSERVATION)
+        pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
+        pub.publish(_observation(seed=1, step=0))
+        status = _status_for(probe, 0)
+        assert status.error_code == PolicyStatus.NONE, status.error_msg
+        assert status.state == PolicyStatus.STATE_READY
+        assert status.policy_name == "bi3d_diffuser_actor"
+        keypose = probe.wait_for_messages(topics.KEYPOSE, 1)[0]
+        assert (keypose.episode_id, keypose.step) == ("policy-test", 0)
+        parsed = conv.keypose_from_msg(keypose)  # finite, non-zero quaternions
+        for pose in parsed.poses:
+            assert np.all(np.abs(pose.position) < 5.0)
+
+        pub.publish(_observation(seed=2, step=1, nan_depth=True))
+        status = _status_for(probe, 1)
+        assert status.error_code == PolicyStatus.BAD_OBSERVATION
+        assert "non-finite" in status.error_msg
+
+        no_front = _observation(seed=3, step=2)
+        no_front.cameras = [c for c in no_front.cameras if c.name != "front"]
+        pub.publish(no_front)
+        status = _status_for(probe, 2)
+        assert status.error_code == PolicyStatus.BAD_OBSERVATION
+        assert "['front'] missing" in status.error_msg
+
+        pub.publish(_observation(seed=4, step=3))  # still serving
+        assert _status_for(probe, 3).error_code == PolicyStatus.NONE
+        assert len(probe.wait_for_messages(topics.KEYPOSE, 2)) == 2
+    finally:
+        probe.close()
+        assert node.stop() == 0, node.log()
+
+
+def test_missing_checkpoint_is_reported_and_the_node_keeps_running(tmp_path):
+    missing = tmp_path / "nowhere.pt"
+    node = NodeProcess("policy", ["-p", f"checkpoint:={missing}"], tmp_path / "policy.log")
+    probe = _probe()
+    try:
+        probe.wait_for_subscribers(topics.OBSERVATION)
+        pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
+        pub.publish(_observation(seed=1, step=0))
+        status = _status_for(probe, 0)
+        assert status.error_code == PolicyStatus.MISSING_CHECKPOINT
+        assert status.state == PolicyStatus.STATE_ERROR
+        assert probe.messages(topics.KEYPOSE) == []
+        assert node.process.poll() is None
+    finally:
+        probe.close()
+        assert node.stop() == 0, node.log()
