@@ -82,14 +82,16 @@ class BodySpec:
 
     def to_urdf(self) -> str:
         out = [f'<?xml version="1.0"?>\n<robot name="{self.name}">']
+        n_mat = 0
         for link in self.links:
             out.append(f'<link name="{link.name}"><inertial><origin xyz="0 0 0"/>'
                        f'<mass value="{link.mass}"/>{_inertia(link)}</inertial>')
             for pr in link.prims:
                 org = '<origin xyz="{} {} {}" rpy="{} {} {}"/>'.format(*pr.xyz, *pr.rpy)
+                n_mat += 1  # PyBullet caches materials by name: one name per colour use
                 out.append(f'<visual>{org}<geometry>{pr.geometry_xml()}</geometry>'
-                           '<material name="c"><color rgba="{} {} {} {}"/></material>'
-                           '</visual>'.format(*pr.rgba))
+                           f'<material name="m{n_mat}">'
+                           '<color rgba="{} {} {} {}"/></material></visual>'.format(*pr.rgba))
                 if pr.collide:
                     out.append(f'<collision>{org}<geometry>{pr.geometry_xml()}</geometry>'
                                '</collision>')

@@ -16,7 +16,7 @@ from bi3d.types import BimanualKeyposeData
 STOP_VELOCITY = 0.02  # rad/s: both arms count as stopped below this (all 14 joints)
 MOVING_VELOCITY = 0.06  # rad/s: ... and as moving above this (hysteresis)
 SETTLE_MAX_FRAMES = 90
-GRIPPER_FRAMES = 20  # frames the arms hold still while a gripper opens or closes
+GRIPPER_FRAMES = 24  # frames the arms hold still while a gripper opens or closes
 
 
 @dataclass

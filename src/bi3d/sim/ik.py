@@ -25,7 +25,7 @@ class PandaIK:
     """IK/FK for the left (0) and right (1) arm, TCP link ``robot.URDF_TCP_LINK``."""
 
     def __init__(self, iterations: int = 200, restarts: int = 6,
-                 tolerance_m: float = 2e-3, tolerance_rad: float = 0.02) -> None:
+                 tolerance_m: float = 3e-3, tolerance_rad: float = 0.02) -> None:
         self.iterations = iterations
         self.restarts = restarts
         self.tolerance_m = tolerance_m
@@ -77,7 +77,12 @@ class PandaIK:
         return best
 
     def solve_or_raise(self, arm: int, target: Pose, seed_q7: np.ndarray) -> np.ndarray:
+        """Like ``solve``, retrying from the home posture; ``IKError`` if still off."""
         q, ep, er = self.solve(arm, target, seed_q7)
+        if ep > self.tolerance_m or er > self.tolerance_rad:
+            q2, ep2, er2 = self.solve(arm, target, robot.JOINT_HOME)
+            if ep2 + 0.1 * er2 < ep + 0.1 * er:
+                q, ep, er = q2, ep2, er2
         if ep > self.tolerance_m or er > self.tolerance_rad:
             raise IKError(f"{robot.ARMS[arm]} arm cannot reach {np.round(target.position, 3)}: "
                           f"error {ep * 1000:.1f} mm, {np.degrees(er):.1f} deg")

@@ -58,6 +58,7 @@ class CartesianIKMotion:
     angular_speed: float = 1.2  # rad/s peak
     min_duration: float = 0.4  # s
     waypoint_tolerance_m: float = 0.015
+    waypoint_tolerance_m: float = 0.015
 
     def duration(self, starts: tuple[Pose, Pose], goals: tuple[Pose, Pose]) -> float:
         pairs = list(zip(starts, goals, strict=True))
@@ -69,27 +70,41 @@ class CartesianIKMotion:
 
     def plan(self, start_q: np.ndarray, keypose: BimanualKeyposeData,
              frame_dt: float) -> MotionSegment:
+        """Straight TCP lines; where an arm cannot follow its line (large reorientations),
+        that arm moves in joint space to the goal's IK solution instead."""
         start_q = np.asarray(start_q, dtype=np.float64).reshape(14)
         starts = (self.ik.fk(0, start_q[:7]), self.ik.fk(1, start_q[7:]))
         n = max(2, int(np.ceil(self.duration(starts, keypose.poses) / frame_dt)))
         s, _ = min_jerk(n)
         q = np.zeros((n, 14))
         for a in range(2):
-            p0, p1 = starts[a].position, keypose.poses[a].position
-            slerp = Slerp([0.0, 1.0], Rotation.from_quat(
-                [starts[a].orientation_xyzw, keypose.poses[a].orientation_xyzw]))
-            quats = slerp(s).as_quat()
-            seed = start_q[7 * a:7 * a + 7]
-            for t in range(n):
-                target = Pose(p0 + s[t] * (p1 - p0), quats[t])
-                if t == n - 1:
-                    seed = self.ik.solve_or_raise(a, target, seed)
-                else:  # waypoints only guide the path; a few mm off the line is fine
-                    seed, ep, er = self.ik.solve(a, target, seed)
-                    if ep > self.waypoint_tolerance_m or er > 0.1:
-                        raise IKError(f"{ARMS[a]} arm leaves its straight line by "
-                                      f"{ep * 1000:.0f} mm near {np.round(target.position, 3)}")
-                q[t, 7 * a:7 * a + 7] = seed
+            sl = slice(7 * a, 7 * a + 7)
+            try:
+                q[:, sl] = self._line(a, starts[a], keypose.poses[a], start_q[sl], s)
+            except IKError:
+                goal = self.ik.solve_or_raise(a, keypose.poses[a], start_q[sl])
+                q[:, sl] = start_q[sl] + s[:, None] * (goal - start_q[sl])
         qd = np.gradient(np.vstack([start_q, q]), frame_dt, axis=0)[1:]
         qd[-1] = 0.0
         return MotionSegment(q, qd, keypose.gripper_open)
+
+    def _line(self, a: int, start: Pose, goal: Pose, seed: np.ndarray,
+              s: np.ndarray) -> np.ndarray:
+        p0, p1 = start.position, goal.position
+        slerp = Slerp([0.0, 1.0], Rotation.from_quat(
+            [start.orientation_xyzw, goal.orientation_xyzw]))
+        quats = slerp(s).as_quat()
+        out = np.zeros((len(s), 7))
+        for t in range(len(s)):
+            target = Pose(p0 + s[t] * (p1 - p0), quats[t])
+            if t == len(s) - 1:
+                seed = self.ik.solve_or_raise(a, target, seed)
+            else:  # waypoints only guide the path; a few mm off the line is fine
+                seed, ep, er = self.ik.solve(a, target, seed)
+                if ep > self.waypoint_tolerance_m or er > 0.1:
+                    raise IKError(f"{ARMS[a]} arm leaves its straight line by "
+                                  f"{ep * 1000:.0f} mm near {np.round(target.position, 3)}")
+            if t > 0 and np.max(np.abs(seed - out[t - 1])) > 0.3:
+                raise IKError(f"{ARMS[a]} arm's IK jumps between waypoints")
+            out[t] = seed
+        return out

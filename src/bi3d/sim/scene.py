@@ -20,7 +20,7 @@ from bi3d.types import Attachment, JointStateData, Pose, SceneObjectState
 
 ARM_FORCES = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 _FINGER_LINKS = robot.URDF_FINGER_JOINT_INDICES
-_GRASP_SETTLE_FRAMES = 10  # frames after a close command before a grasp is attached
+_GRASP_SETTLE_FRAMES = 16  # frames after a close command before a grasp is attached
 _GRASP_DISTANCE = 0.006  # m between a finger and an object that counts as touching
 
 

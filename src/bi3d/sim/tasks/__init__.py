@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from bi3d.sim.tasks.base import Task
+from bi3d.sim.tasks.drawer import PutItemInDrawer
+from bi3d.sim.tasks.handover import HandoverItem, HandoverItemEasy
 from bi3d.sim.tasks.lift import LiftBall, LiftTray, PickLaptop, PickPlate
 from bi3d.sim.tasks.push import PushBox, PushButtons
+from bi3d.sim.tasks.rope import StraightenRope
 
 TASKS: dict[str, type[Task]] = {t.name: t for t in (
-    PushBox, LiftBall, PushButtons, PickPlate, PickLaptop, LiftTray)}
+    PushBox, LiftBall, PushButtons, PickPlate, PickLaptop, LiftTray, HandoverItem,
+    HandoverItemEasy, PutItemInDrawer, StraightenRope)}
 
 
 def make_task(name: str) -> Task:

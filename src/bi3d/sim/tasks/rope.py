@@ -1,0 +1,95 @@
+"""straighten_rope: both hands take the rope's ends and pull it straight.
+
+The rope is a planar chain of box segments with revolute joints about z (joint friction
+keeps its shape); each episode starts from a seeded random bend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from bi3d.sim.bodies import BodySpec, Link, Prim, link_pose
+from bi3d.sim.scene import BimanualScene
+from bi3d.sim.tasks.base import COLOURS, TABLE_Z, KeyposeBuilder, Task, offset, top_down
+from bi3d.types import BimanualKeyposeData, Pose
+
+SEGMENTS = 10
+SEG_LEN = 0.045
+SEG_W, SEG_H = 0.02, 0.03
+
+
+def _yaw(pose: Pose) -> float:
+    x, y, z, w = pose.orientation_xyzw
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+class StraightenRope(Task):
+    name = "straighten_rope"
+    colours = ("orange", "blue", "green", "red")
+    num_variations = len(colours)
+    span = (SEGMENTS - 1) * SEG_LEN  # distance of the end segments' centres when straight
+
+    def instruction_templates(self, variation: int) -> list[str]:
+        c = self.colours[variation]
+        return [f"straighten the {c} rope", f"pull the {c} rope straight with both hands",
+                f"grab both ends of the {c} rope and straighten it"]
+
+    def build(self, scene: BimanualScene) -> None:
+        rgba = COLOURS[self.colours[self.variation]]
+        links = [Link("seg0", [Prim("box", (SEG_W, SEG_LEN, SEG_H), rgba=rgba)], mass=0.02)]
+        for i in range(1, SEGMENTS):
+            links.append(Link(f"seg{i}", [Prim("box", (SEG_W, SEG_LEN, SEG_H), rgba=rgba)],
+                              mass=0.02, parent=f"seg{i - 1}", joint="revolute",
+                              origin_xyz=(0, -SEG_LEN, 0), axis=(0, 0, 1), limits=(-1.2, 1.2)))
+        start = (0.45 + self.jitter(0.03), 0.17 + self.jitter(0.03), TABLE_Z + SEG_H / 2 + 0.001)
+        yaw0 = self.jitter(0.2)
+        body = scene.add_body(BodySpec("rope", links, start,
+                                       tuple(pb.getQuaternionFromEuler((0, 0, yaw0))),
+                                       attach_on_grasp=True, passive_joint_force=0.05,
+                                       friction=0.6))
+        # A C- or S-shaped bend: per-joint angle 0.12-0.2 rad (C: 1.1-1.8 rad in total).
+        c_shape = np.ones(SEGMENTS - 1)
+        s_shape = np.where(np.arange(SEGMENTS - 1) < (SEGMENTS - 1) // 2, 1.0, -1.0)
+        shape = c_shape if self.rng.uniform() < 0.5 else s_shape
+        bend = shape * self.rng.uniform(0.12, 0.2) * (1 if self.rng.uniform() < 0.5 else -1)
+        for j, q in enumerate(bend):
+            pb.resetJointState(body.body_id, j, float(q), physicsClientId=scene.client)
+        # Recentre the bent rope on a seeded point in the middle of the workspace.
+        centres = np.array([link_pose(scene.client, body, lk.name).position for lk in links])
+        goal = np.array([0.5 + self.jitter(0.03), self.jitter(0.03)])
+        shift = np.append(goal - centres[:, :2].mean(axis=0), 0.0)
+        pos, orn = pb.getBasePositionAndOrientation(body.body_id, physicsClientId=scene.client)
+        pb.resetBasePositionAndOrientation(body.body_id, np.array(pos) + shift, orn,
+                                           physicsClientId=scene.client)
+
+    def end_distance(self, scene: BimanualScene) -> float:
+        body = scene.bodies["rope"]
+        a = link_pose(scene.client, body, "seg0").position
+        b = link_pose(scene.client, body, f"seg{SEGMENTS - 1}").position
+        return float(np.linalg.norm(a[:2] - b[:2]))
+
+    def success(self, scene: BimanualScene) -> bool:
+        return self.end_distance(scene) > 0.93 * self.span
+
+    def expert_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
+        body = scene.bodies["rope"]
+        ends = [link_pose(scene.client, body, "seg0"),
+                link_pose(scene.client, body, f"seg{SEGMENTS - 1}")]
+        if ends[0].position[1] < ends[1].position[1]:
+            ends.reverse()  # the left hand takes the end with the larger y
+        z = TABLE_Z + SEG_H - 0.008
+        # Fingers close across the segment; the gripper is symmetric, so yaw is mod pi.
+        grasp = [top_down((*e.position[:2], z), (_yaw(e) + np.pi / 2) % np.pi) for e in ends]
+        mid = (ends[0].position[:2] + ends[1].position[:2]) / 2
+        half = self.span / 2 - 0.003
+        pulled = [top_down((mid[0], mid[1] + half, z + 0.03), np.pi / 2),
+                  top_down((mid[0], mid[1] - half, z + 0.03), np.pi / 2)]
+        kb = KeyposeBuilder(scene)
+        kb.add(offset(grasp[0], dz=0.1), offset(grasp[1], dz=0.1))
+        kb.add(grasp[0], grasp[1], False, False)
+        kb.add(offset(grasp[0], dz=0.03), offset(grasp[1], dz=0.03))
+        kb.add(*pulled)
+        kb.add(offset(pulled[0], dz=-0.028), offset(pulled[1], dz=-0.028), True, True)
+        kb.add(offset(pulled[0], dz=0.1), offset(pulled[1], dz=0.1))
+        return kb.keyposes
