@@ -34,6 +34,7 @@ from bi3d.types import (
 from bi3d_msgs.msg import (
     BimanualKeypose,
     CameraView,
+    EpisodeStatus,
     Observation,
     PlanStatus,
     PolicyStatus,
@@ -410,4 +411,15 @@ def policy_status_to_msg(state: int, error_code: int, error_msg: str, stamp: flo
         header=header(stamp), state=int(state), policy_name=policy_name, checkpoint=checkpoint,
         episode_id=episode_id, step=step, error_code=int(error_code), error_msg=error_msg,
         inference_time=float(inference_time),
+    )
+
+
+def episode_status_to_msg(episode_id: str, task: str, variation: int, seed: int, step: int,
+                          step_limit: int, state: int, error_code: int, error_msg: str,
+                          stamp: float) -> EpisodeStatus:
+    return EpisodeStatus(
+        header=header(stamp), episode_id=episode_id, task=task, variation=int(variation),
+        seed=int(seed), step=int(step), step_limit=int(step_limit), state=int(state),
+        success=int(state) == EpisodeStatus.STATE_SUCCESS, error_code=int(error_code),
+        error_msg=error_msg,
     )

@@ -50,6 +50,22 @@ class TopicProbe:
             self._publishers[topic] = self.node.create_publisher(msg_type, topic, qos)
         return self._publishers[topic]
 
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 60.0) -> Any:
+        """Call a service (waiting for it to appear) and return the response."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"service {name} not available after {timeout} s")
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"service {name} did not answer in {timeout} s")
+                time.sleep(0.02)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
     def messages(self, topic: str) -> list[Any]:
         with self._lock:
             return list(self.received[topic])

@@ -1,0 +1,183 @@
+"""sim_bridge_node: the PyBullet bimanual simulator on the ROS graph.
+
+Serves ``reset_episode``; publishes an ``Observation`` (and the per-camera images, camera
+info and joint states) whenever the arms are at rest; executes each ``JointTrajectory``
+(arms and grippers) and then publishes the next observation; reports the episode on
+``episode_status``. Glue only: the simulator is ``bi3d.sim.env.BimanualSim`` and the
+episode bookkeeping ``bi3d.eval.episode.Episode``.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from bi3d.eval.episode import Episode, EpisodeState
+from bi3d.sim.config import RENDERERS, CameraConfig, SceneConfig
+from bi3d.sim.env import BimanualSim
+from bi3d.sim.execution import TrajectoryError, execute_trajectory
+from bi3d.sim.tasks import TASKS
+from bi3d.types import CAMERA_NAMES
+from bi3d_msgs.msg import EpisodeStatus, Observation, PlanStatus, PolicyStatus
+from bi3d_msgs.srv import ResetEpisode
+from bi3d_ros import conversions as conv
+from bi3d_ros import qos, topics
+from bi3d_ros.params import declare_int, declare_value
+from bi3d_ros.runner import run_node
+
+JOINT_STATE_EVERY = 4  # control frames (60 Hz) between joint_states during motion: 15 Hz
+
+
+class SimBridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge", namespace=topics.NAMESPACE)
+        self._tasks = [t for t in declare_value(
+            self, "tasks", sorted(TASKS), "tasks reset_episode accepts", read_only=True) if t]
+        unknown = [t for t in self._tasks if t not in TASKS]
+        if unknown:
+            raise ValueError(f"parameter tasks: unknown {unknown}; valid: {sorted(TASKS)}")
+        image_size = declare_int(self, "image_size", 256, "camera image side, px (128 or 256)",
+                                 64, 512, read_only=True)
+        cameras = tuple(declare_value(self, "cameras", list(CAMERA_NAMES),
+                                      "cameras to render", read_only=True))
+        renderer = declare_value(self, "renderer", "tiny",
+                                 f"PyBullet renderer, one of {list(RENDERERS)}", read_only=True)
+        self._default_seed = declare_int(self, "seed", 0,
+                                         "seed used when a reset request gives 0", 0, 2**31 - 1)
+        step_limit = declare_int(self, "step_limit", 25, "keyposes per episode", 1, 1000,
+                                 read_only=True)
+        self._sim = BimanualSim(SceneConfig(cameras=CameraConfig(
+            image_size=image_size, names=cameras, renderer=renderer)))
+        self._episode = Episode(step_limit=step_limit)
+        self._resets = 0
+
+        self._obs_pub = self.create_publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
+        self._joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, qos.SENSOR)
+        self._status_pub = self.create_publisher(EpisodeStatus, topics.EPISODE_STATUS, qos.STATUS)
+        self._camera_pubs = {
+            name: (
+                self.create_publisher(Image, topics.camera_topic(name, "rgb"), qos.SENSOR),
+                self.create_publisher(Image, topics.camera_topic(name, "depth"), qos.SENSOR),
+                self.create_publisher(CameraInfo, topics.camera_topic(name, "camera_info"),
+                                      qos.SENSOR),
+            )
+            for name in cameras
+        }
+        self.create_service(ResetEpisode, topics.RESET_EPISODE, self._on_reset)
+        self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_trajectory,
+                                 qos.COMMAND)
+        self.create_subscription(PlanStatus, topics.PLAN_STATUS, self._on_plan_status,
+                                 qos.STATUS)
+        self.create_subscription(PolicyStatus, topics.POLICY_STATUS, self._on_policy_status,
+                                 qos.STATUS)
+        self._frames = 0
+        self._publish_status(EpisodeStatus.NONE, "idle: call reset_episode")
+        self.get_logger().info(f"sim bridge ready: {len(self._tasks)} tasks, {image_size} px")
+
+    # --- publishing ---------------------------------------------------------------
+    def _sim_time(self) -> float:
+        scene = self._sim.scene
+        return scene.frame * scene.config.frame_dt
+
+    def _publish_status(self, code: int, text: str) -> None:
+        ep = self._episode
+        self._status_pub.publish(conv.episode_status_to_msg(
+            ep.episode_id, ep.task, ep.variation, ep.seed, ep.step, ep.step_limit,
+            int(ep.state), code, text, self._sim_time()))
+        if code != EpisodeStatus.NONE:
+            self.get_logger().error(text)
+
+    def _publish_joint_state(self) -> None:
+        self._joint_pub.publish(conv.joint_state_to_msg(self._sim.scene.joint_state(),
+                                                        self._sim_time()))
+
+    def _publish_observation(self) -> None:
+        msg = conv.observation_to_msg(
+            self._sim.observation(self._episode.episode_id, self._episode.step))
+        self._publish_joint_state()
+        for view in msg.cameras:
+            rgb_pub, depth_pub, info_pub = self._camera_pubs[view.name]
+            rgb_pub.publish(view.rgb)
+            depth_pub.publish(view.depth)
+            info_pub.publish(view.info)
+        self._obs_pub.publish(msg)
+
+    def _on_frame(self) -> None:
+        self._frames += 1
+        if self._frames % JOINT_STATE_EVERY == 0:
+            self._publish_joint_state()
+
+    # --- requests -----------------------------------------------------------------
+    def _on_reset(self, request: ResetEpisode.Request,
+                  response: ResetEpisode.Response) -> ResetEpisode.Response:
+        if request.task not in self._tasks:
+            response.success = False
+            response.message = (f"unknown task {request.task!r}; this bridge serves "
+                                f"{self._tasks}")
+            self._publish_status(EpisodeStatus.UNKNOWN_TASK, response.message)
+            return response
+        seed = request.seed or self._default_seed
+        try:
+            instruction = self._sim.reset(request.task, request.variation, seed)
+        except ValueError as err:  # unknown variation: the text names the valid range
+            response.success, response.message = False, str(err)
+            self._publish_status(EpisodeStatus.UNKNOWN_TASK, str(err))
+            return response
+        self._resets += 1
+        self._episode.start(request.task, request.variation, seed, instruction, self._resets)
+        response.success, response.message = True, "ok"
+        response.episode_id, response.instruction = self._episode.episode_id, instruction
+        self.get_logger().info(f"episode {self._episode.episode_id}: {instruction!r}")
+        self._publish_status(EpisodeStatus.NONE, "running")
+        self._publish_observation()
+        return response
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        if not self._episode.running:
+            self._publish_status(EpisodeStatus.INVALID_TRAJECTORY,
+                                 "trajectory rejected: no running episode; call reset_episode")
+            return
+        try:
+            execute_trajectory(self._sim.scene, conv.trajectory_from_msg(msg), self._on_frame)
+        except (conv.MessageError, TrajectoryError) as err:
+            # Nothing moved: the episode goes on and waits for a valid trajectory.
+            self._publish_status(EpisodeStatus.INVALID_TRAJECTORY, f"trajectory rejected: {err}")
+            return
+        state = self._episode.advance(self._sim.success())
+        if state == EpisodeState.RUNNING:
+            self._publish_status(EpisodeStatus.NONE, "running")
+            self._publish_observation()
+        elif state == EpisodeState.SUCCESS:
+            self._publish_joint_state()
+            self._publish_status(EpisodeStatus.NONE, "task solved")
+        else:
+            self._publish_joint_state()
+            self._publish_status(EpisodeStatus.NONE,
+                                 f"step limit of {self._episode.step_limit} reached")
+
+    def _upstream_failure(self, who: str, episode_id: str, step: int, text: str) -> None:
+        ep = self._episode
+        if not ep.running or episode_id != ep.episode_id or step != ep.step:
+            return  # not about the step this episode is waiting on
+        ep.fail(f"{who} failed: {text}")
+        self._publish_status(EpisodeStatus.UPSTREAM_FAILURE, f"{who} failed: {text}")
+
+    def _on_plan_status(self, msg: PlanStatus) -> None:
+        if msg.error_code != PlanStatus.NONE:
+            self._upstream_failure("planner", msg.episode_id, msg.step, msg.error_msg)
+
+    def _on_policy_status(self, msg: PolicyStatus) -> None:
+        if msg.error_code != PolicyStatus.NONE:
+            self._upstream_failure("policy", msg.episode_id, msg.step, msg.error_msg)
+
+    def close(self) -> None:
+        self._sim.close()
+
+
+def main() -> int:
+    return run_node(SimBridgeNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Episode bookkeeping, closed-loop and replay metrics, reports."""
