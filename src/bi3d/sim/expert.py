@@ -10,7 +10,7 @@ import numpy as np
 from bi3d.sim.ik import IKError, PandaIK
 from bi3d.sim.motion import CartesianIKMotion, MotionGenerator, MotionSegment
 from bi3d.sim.scene import BimanualScene
-from bi3d.sim.tasks import make_task
+from bi3d.sim.tasks import Task, make_task
 from bi3d.types import BimanualKeyposeData
 
 STOP_VELOCITY = 0.02  # rad/s: both arms count as stopped below this (all 14 joints)
@@ -122,6 +122,7 @@ class Expert:
         self.scene = scene or BimanualScene()
         self._ik = PandaIK() if motion is None else None
         self.motion = motion or CartesianIKMotion(self._ik)  # type: ignore[arg-type]
+        self.task: Task | None = None
 
     def close(self) -> None:
         if self._ik is not None:
@@ -133,6 +134,7 @@ class Expert:
         scene = self.scene
         task = make_task(task_name)
         instruction = task.reset(scene, variation, seed)
+        self.task = task  # the episode's task object (its success() reads this scene)
         keyposes = task.expert_keyposes(scene)
         rec = _Recorder(scene)
         rec.record()  # frame 0: the state the first observation sees

@@ -84,10 +84,10 @@ class PutItemInDrawer(Task):
         dp = link_pose(scene.client, body, "drawer").position
         dd, _, dh = self.drawer_dims
         handle = dp + np.array([-dd / 2 + 0.005, 0, dh + 0.04])
-        grasp_l = top_down(handle + (0, 0, 0.004), yaw=np.pi / 2)
+        grasp_l = top_down(handle + np.array([0, 0, 0.004]), yaw=np.pi / 2)
         pulled_l = offset(grasp_l, dx=-self.open_distance)
         item = scene.body_pose(self.item).position
-        grasp_r = top_down(item + (0, 0, 0.005), yaw=np.pi / 2)
+        grasp_r = top_down(item + np.array([0, 0, 0.005]), yaw=np.pi / 2)
         # Drop point: the middle of the part of the drawer that comes out.
         drop = np.array([dp[0] - self.open_distance - dd / 2 + 0.09, dp[1], TABLE_Z + 0.2])
         drop_r = top_down(drop, yaw=np.pi / 2)

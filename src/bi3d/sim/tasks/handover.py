@@ -43,9 +43,9 @@ class _Handover(Task):
         p = scene.body_pose(self.item).position
         yaw = np.pi / 2  # fingers close across the stick (along x)
         grasp_r = top_down((p[0], p[1] - GRIP_OFFSET, p[2] + 0.005), yaw)
-        held_r = top_down(HANDOVER_POINT - (0, GRIP_OFFSET, 0), yaw)
+        held_r = top_down(HANDOVER_POINT - np.array([0, GRIP_OFFSET, 0]), yaw)
         # The stick stays at the right TCP's height, so the left grasps at that height.
-        take_l = top_down(HANDOVER_POINT + (0, GRIP_OFFSET, 0), yaw)
+        take_l = top_down(HANDOVER_POINT + np.array([0, GRIP_OFFSET, 0]), yaw)
         kb = KeyposeBuilder(scene)
         kb.add(None, offset(grasp_r, dz=0.1))
         kb.add(None, grasp_r, right_open=False)

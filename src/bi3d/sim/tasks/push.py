@@ -16,7 +16,7 @@ class PushBox(Task):
     name = "push_box"
     targets = (("red", 0.0), ("green", 0.12), ("blue", -0.12))  # colour, target y
     num_variations = len(targets)
-    size = (0.16, 0.34, 0.12)
+    size = (0.16, 0.34, 0.1)
     push_distance = 0.2
     tolerance = 0.05
 
@@ -45,9 +45,10 @@ class PushBox(Task):
         p = scene.body_pose("box").position
         push = self.target[0] - p[0]
         x = p[0] - self.size[0] / 2 - 0.015
-        z = TABLE_Z + 0.05
-        left = top_down((x, p[1] + 0.09, z), yaw=np.pi / 2)
-        right = top_down((x, p[1] - 0.09, z), yaw=np.pi / 2)
+        z = TABLE_Z + 0.04
+        # yaw 0 keeps the hands' narrow side towards the box; 22 cm apart they clear each other.
+        left = top_down((x, p[1] + 0.11, z))
+        right = top_down((x, p[1] - 0.11, z))
         kb = KeyposeBuilder(scene)
         kb.add(offset(left, dx=-0.04, dz=0.15), offset(right, dx=-0.04, dz=0.15), False, False)
         kb.add(offset(left, dx=-0.04), offset(right, dx=-0.04))

@@ -48,11 +48,7 @@ class StraightenRope(Task):
                                        tuple(pb.getQuaternionFromEuler((0, 0, yaw0))),
                                        attach_on_grasp=True, passive_joint_force=0.05,
                                        friction=0.6))
-        # A C- or S-shaped bend: per-joint angle 0.12-0.2 rad (C: 1.1-1.8 rad in total).
-        c_shape = np.ones(SEGMENTS - 1)
-        s_shape = np.where(np.arange(SEGMENTS - 1) < (SEGMENTS - 1) // 2, 1.0, -1.0)
-        shape = c_shape if self.rng.uniform() < 0.5 else s_shape
-        bend = shape * self.rng.uniform(0.12, 0.2) * (1 if self.rng.uniform() < 0.5 else -1)
+        bend = self._sample_bend()
         for j, q in enumerate(bend):
             pb.resetJointState(body.body_id, j, float(q), physicsClientId=scene.client)
         # Recentre the bent rope on a seeded point in the middle of the workspace.
@@ -62,6 +58,17 @@ class StraightenRope(Task):
         pos, orn = pb.getBasePositionAndOrientation(body.body_id, physicsClientId=scene.client)
         pb.resetBasePositionAndOrientation(body.body_id, np.array(pos) + shift, orn,
                                            physicsClientId=scene.client)
+
+    def _sample_bend(self) -> np.ndarray:
+        """C- or S-shaped joint angles whose ends are < 80 % of the straight span apart."""
+        s_shape = np.where(np.arange(SEGMENTS - 1) < (SEGMENTS - 1) // 2, 1.0, -1.0)
+        while True:
+            shape = np.ones(SEGMENTS - 1) if self.rng.uniform() < 0.5 else s_shape
+            bend = shape * self.rng.uniform(0.12, 0.3) * (1 if self.rng.uniform() < 0.5 else -1)
+            heading = np.concatenate([[0.0], np.cumsum(bend)])
+            ends = np.sum(np.stack([np.sin(heading[1:]), np.cos(heading[1:])]), axis=1)
+            if np.linalg.norm(ends) * SEG_LEN < 0.8 * self.span:
+                return bend
 
     def end_distance(self, scene: BimanualScene) -> float:
         body = scene.bodies["rope"]

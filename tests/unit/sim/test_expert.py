@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+from bi3d import robot
+from bi3d.data.keyposes import discover_keyposes
+from bi3d.sim.execution import (
+    TrajectoryError,
+    TrajectoryErrorCode,
+    demo_to_trajectory,
+    execute_trajectory,
+)
+from bi3d.sim.tasks import make_task
+from bi3d.types import JointTrajectoryData
+
+# Fast representatives: both-arm lift, both-arm push, hand-over, articulation.
+CASES = [("lift_tray", 0, 0), ("push_box", 1, 2), ("handover_item_easy", 2, 1),
+         ("push_buttons", 0, 3)]
+
+
+@pytest.mark.parametrize(("name", "variation", "seed"), CASES)
+def test_expert_solves_and_keyposes_match(expert, name, variation, seed):
+    demo = expert.run(name, variation, seed)
+    assert demo.success, demo.error
+    t = demo.num_frames
+    assert demo.joint_positions.shape == (t, 14) and demo.finger_positions.shape == (t, 4)
+    assert demo.gripper_open.shape == (t, 2) and demo.tcp_poses.shape == (t, 2, 7)
+    assert len(demo.keypose_frames) == len(demo.keyposes)
+    found = discover_keyposes(demo.joint_velocities, demo.gripper_open)
+    assert found == demo.keypose_frames
+    # The arms really reach every keypose (TCP within 1 cm at its frame).
+    for k, f in zip(demo.keyposes, demo.keypose_frames, strict=True):
+        for a in range(2):
+            assert np.linalg.norm(demo.tcp_poses[f, a, :3] - k.poses[a].position) < 0.01
+
+
+def test_expert_is_reproducible(expert):
+    a = expert.run("lift_ball", 1, 5)
+    b = expert.run("lift_ball", 1, 5)
+    assert np.array_equal(a.joint_positions, b.joint_positions)
+    assert a.instruction == b.instruction
+
+
+def test_replaying_demo_as_trajectory_succeeds(expert):
+    demo = expert.run("lift_tray", 2, 4)
+    scene = expert.scene
+    task = make_task("lift_tray")
+    task.reset(scene, 2, 4)
+    traj = demo_to_trajectory(demo.joint_positions, demo.gripper_open, scene.config.frame_dt)
+    execute_trajectory(scene, traj)
+    assert task.success(scene)
+
+
+def _traj(**over) -> JointTrajectoryData:
+    q = np.tile(robot.JOINT_HOME, (3, 2))
+    kw = dict(joint_names=robot.arm_joint_names(), times=np.array([0.0, 0.5, 1.0]), positions=q)
+    kw.update(over)
+    return JointTrajectoryData(**kw)
+
+
+@pytest.mark.parametrize(("traj", "code"), [
+    (_traj(joint_names=["a"] * 14), TrajectoryErrorCode.BAD_JOINT_NAMES),
+    (_traj(positions=np.zeros((3, 13))), TrajectoryErrorCode.BAD_SHAPE),
+    (_traj(positions=np.full((3, 14), np.nan)), TrajectoryErrorCode.NOT_FINITE),
+    (_traj(positions=np.full((3, 14), 3.5)), TrajectoryErrorCode.BEYOND_LIMITS),
+    (_traj(times=np.array([0.0, 0.5, 0.5])), TrajectoryErrorCode.BAD_TIMES),
+])
+def test_bad_trajectories_rejected_scene_untouched(scene, traj, code):
+    scene.build()
+    before = scene.joint_positions()
+    with pytest.raises(TrajectoryError) as err:
+        execute_trajectory(scene, traj)
+    assert err.value.code == code
+    assert np.array_equal(scene.joint_positions(), before)
