@@ -9,7 +9,7 @@ REQUIRED = {"lift_tray", "lift_ball", "push_box", "pick_laptop"}
 def test_registry():
     assert len(TASKS) >= 10
     assert set(TASKS) >= REQUIRED
-    with pytest.raises(ValueError, match="valid tasks.*lift_tray"):
+    with pytest.raises(ValueError, match=r"valid tasks.*lift_tray"):
         make_task("fold_laundry")
 
 
