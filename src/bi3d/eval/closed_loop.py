@@ -1,0 +1,113 @@
+"""In-process closed-loop evaluation: simulator -> policy -> planner -> simulator, no ROS.
+
+The same loop the ROS stack runs over DDS, used as the baseline of the stack-overhead
+benchmark and for quick evaluations. Every stage is timed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from bi3d import robot
+from bi3d.eval.episode import Episode, EpisodeState
+from bi3d.planning import BimanualPlanner
+from bi3d.sim.env import BimanualSim
+from bi3d.sim.execution import TrajectoryError
+from bi3d.types import BimanualKeyposeData, ObservationData
+
+PolicyFn = Callable[[ObservationData], BimanualKeyposeData]
+
+
+@dataclass
+class StageTimes:
+    """Wall seconds spent per stage over an episode."""
+
+    render: float = 0.0
+    policy: float = 0.0
+    plan: float = 0.0
+    execute: float = 0.0
+
+    def add(self, other: StageTimes) -> None:
+        self.render += other.render
+        self.policy += other.policy
+        self.plan += other.plan
+        self.execute += other.execute
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    variation: int
+    seed: int
+    success: bool
+    steps: int
+    state: str
+    error: str = ""
+    times: StageTimes = field(default_factory=StageTimes)
+
+
+def run_episode(sim: BimanualSim, planner: BimanualPlanner, policy: PolicyFn, task: str,
+                variation: int, seed: int, step_limit: int = 25,
+                on_reset: Callable[[], None] | None = None) -> EpisodeResult:
+    """One episode: reset, then observe -> keypose -> plan -> execute until it ends.
+
+    ``on_reset`` runs right after the reset (e.g. to let a privileged expert read the scene).
+    """
+    times = StageTimes()
+    episode = Episode(step_limit=step_limit)
+    episode.start(task, variation, seed, sim.reset(task, variation, seed), index=1)
+    if on_reset is not None:
+        on_reset()
+    while episode.running:
+        t = time.perf_counter()
+        obs = sim.observation(episode.episode_id, episode.step)
+        times.render += time.perf_counter() - t
+        t = time.perf_counter()
+        keypose = policy(obs)
+        times.policy += time.perf_counter() - t
+        t = time.perf_counter()
+        js = obs.joint_state
+        result = planner.plan(js.position_of(robot.arm_joint_names()),
+                              js.position_of(robot.finger_joint_names()), keypose, obs.objects)
+        times.plan += time.perf_counter() - t
+        if not result.ok:
+            episode.fail(f"planner failed at step {episode.step}: {result.status.name}: "
+                         f"{result.message.splitlines()[0]}")
+            break
+        t = time.perf_counter()
+        try:
+            sim.execute(result.trajectory)
+        except TrajectoryError as err:
+            episode.fail(f"trajectory rejected at step {episode.step}: {err}")
+            break
+        finally:
+            times.execute += time.perf_counter() - t
+        episode.advance(sim.success())
+    return EpisodeResult(task, variation, seed, episode.state == EpisodeState.SUCCESS,
+                         episode.step, episode.state.name, episode.error, times)
+
+
+class ExpertKeyposes:
+    """The scripted expert as a policy: replays the task's keyposes step by step.
+
+    Privileged (reads the scene at reset), so it measures what the planner and simulator
+    allow: the closed-loop upper bound a learned policy can reach.
+    """
+
+    name = "expert"
+
+    def __init__(self, sim: BimanualSim) -> None:
+        self.sim = sim
+        self.keyposes: list[BimanualKeyposeData] = []
+
+    def reset(self) -> None:
+        self.keyposes = self.sim.expert_keyposes()
+
+    def __call__(self, obs: ObservationData) -> BimanualKeyposeData:
+        if obs.step >= len(self.keyposes):
+            return self.keyposes[-1]  # the expert is done; hold the last keypose
+        kp = self.keyposes[obs.step]
+        kp.episode_id, kp.step = obs.episode_id, obs.step
+        return kp
