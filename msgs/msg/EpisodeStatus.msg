@@ -11,6 +11,7 @@ uint16 INVALID_TRAJECTORY=1
 uint16 UNKNOWN_TASK=2
 uint16 EXECUTION_FAILED=3
 uint16 UPSTREAM_FAILURE=4
+uint16 STEP_TIMEOUT=5
 uint16 UNKNOWN=99
 
 # stamp: simulation time of this status.
@@ -28,3 +29,6 @@ bool success
 # Error of the latest request (constants above); NONE when it was accepted.
 uint16 error_code
 string error_msg
+# Wall time of the latest observation's rendering and the latest trajectory's execution, s.
+float64 render_time
+float64 execute_time

@@ -9,6 +9,8 @@ episode bookkeeping ``bi3d.eval.episode.Episode``.
 
 from __future__ import annotations
 
+import time
+
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -23,7 +25,7 @@ from bi3d_msgs.msg import EpisodeStatus, Observation, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
-from bi3d_ros.params import declare_int, declare_value
+from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
 JOINT_STATE_EVERY = 4  # control frames (60 Hz) between joint_states during motion: 15 Hz
@@ -47,6 +49,10 @@ class SimBridgeNode(Node):
                                          "seed used when a reset request gives 0", 0, 2**31 - 1)
         step_limit = declare_int(self, "step_limit", 25, "keyposes per episode", 1, 1000,
                                  read_only=True)
+        self._step_timeout = declare_float(
+            self, "step_timeout", 120.0,
+            "seconds to wait for a trajectory after an observation before the episode "
+            "ends with STEP_TIMEOUT (policy or planner gone)", 1.0, 3600.0)
         self._sim = BimanualSim(SceneConfig(cameras=CameraConfig(
             image_size=image_size, names=cameras, renderer=renderer)))
         self._episode = Episode(step_limit=step_limit)
@@ -72,6 +78,9 @@ class SimBridgeNode(Node):
         self.create_subscription(PolicyStatus, topics.POLICY_STATUS, self._on_policy_status,
                                  qos.STATUS)
         self._frames = 0
+        self._waiting_since: float | None = None  # monotonic time of the last observation
+        self.create_timer(1.0, self._check_step_timeout)
+        self._render_time = self._execute_time = 0.0
         self._publish_status(EpisodeStatus.NONE, "idle: call reset_episode")
         self.get_logger().info(f"sim bridge ready: {len(self._tasks)} tasks, {image_size} px")
 
@@ -84,7 +93,7 @@ class SimBridgeNode(Node):
         ep = self._episode
         self._status_pub.publish(conv.episode_status_to_msg(
             ep.episode_id, ep.task, ep.variation, ep.seed, ep.step, ep.step_limit,
-            int(ep.state), code, text, self._sim_time()))
+            int(ep.state), code, text, self._sim_time(), self._render_time, self._execute_time))
         if code != EpisodeStatus.NONE:
             self.get_logger().error(text)
 
@@ -92,9 +101,15 @@ class SimBridgeNode(Node):
         self._joint_pub.publish(conv.joint_state_to_msg(self._sim.scene.joint_state(),
                                                         self._sim_time()))
 
-    def _publish_observation(self) -> None:
+    def _render_observation(self) -> Observation:
+        started = time.perf_counter()
         msg = conv.observation_to_msg(
             self._sim.observation(self._episode.episode_id, self._episode.step))
+        self._render_time = time.perf_counter() - started
+        return msg
+
+    def _publish_observation(self, msg: Observation) -> None:
+        self._waiting_since = time.monotonic()
         self._publish_joint_state()
         for view in msg.cameras:
             rgb_pub, depth_pub, info_pub = self._camera_pubs[view.name]
@@ -129,8 +144,10 @@ class SimBridgeNode(Node):
         response.success, response.message = True, "ok"
         response.episode_id, response.instruction = self._episode.episode_id, instruction
         self.get_logger().info(f"episode {self._episode.episode_id}: {instruction!r}")
+        self._execute_time = 0.0
+        obs = self._render_observation()
         self._publish_status(EpisodeStatus.NONE, "running")
-        self._publish_observation()
+        self._publish_observation(obs)
         return response
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
@@ -138,16 +155,19 @@ class SimBridgeNode(Node):
             self._publish_status(EpisodeStatus.INVALID_TRAJECTORY,
                                  "trajectory rejected: no running episode; call reset_episode")
             return
+        started = time.perf_counter()
         try:
             execute_trajectory(self._sim.scene, conv.trajectory_from_msg(msg), self._on_frame)
+            self._execute_time = time.perf_counter() - started
         except (conv.MessageError, TrajectoryError) as err:
             # Nothing moved: the episode goes on and waits for a valid trajectory.
             self._publish_status(EpisodeStatus.INVALID_TRAJECTORY, f"trajectory rejected: {err}")
             return
         state = self._episode.advance(self._sim.success())
         if state == EpisodeState.RUNNING:
+            obs = self._render_observation()
             self._publish_status(EpisodeStatus.NONE, "running")
-            self._publish_observation()
+            self._publish_observation(obs)
         elif state == EpisodeState.SUCCESS:
             self._publish_joint_state()
             self._publish_status(EpisodeStatus.NONE, "task solved")
@@ -155,6 +175,16 @@ class SimBridgeNode(Node):
             self._publish_joint_state()
             self._publish_status(EpisodeStatus.NONE,
                                  f"step limit of {self._episode.step_limit} reached")
+
+    def _check_step_timeout(self) -> None:
+        if not self._episode.running or self._waiting_since is None:
+            return
+        waited = time.monotonic() - self._waiting_since
+        if waited > self._step_timeout:
+            text = (f"no valid trajectory {waited:.0f} s after observation {self._episode.step}"
+                    " (is the policy or planner running?)")
+            self._episode.fail(text)
+            self._publish_status(EpisodeStatus.STEP_TIMEOUT, text)
 
     def _upstream_failure(self, who: str, episode_id: str, step: int, text: str) -> None:
         ep = self._episode

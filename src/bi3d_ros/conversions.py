@@ -416,10 +416,11 @@ def policy_status_to_msg(state: int, error_code: int, error_msg: str, stamp: flo
 
 def episode_status_to_msg(episode_id: str, task: str, variation: int, seed: int, step: int,
                           step_limit: int, state: int, error_code: int, error_msg: str,
-                          stamp: float) -> EpisodeStatus:
+                          stamp: float, render_time: float = 0.0,
+                          execute_time: float = 0.0) -> EpisodeStatus:
     return EpisodeStatus(
         header=header(stamp), episode_id=episode_id, task=task, variation=int(variation),
         seed=int(seed), step=int(step), step_limit=int(step_limit), state=int(state),
         success=int(state) == EpisodeStatus.STATE_SUCCESS, error_code=int(error_code),
-        error_msg=error_msg,
+        error_msg=error_msg, render_time=float(render_time), execute_time=float(execute_time),
     )

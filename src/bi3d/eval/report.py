@@ -1,0 +1,85 @@
+"""Success tables of an evaluation: Markdown, JSON and a bar chart PNG."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import asdict
+from pathlib import Path
+
+from bi3d.eval.closed_loop import EpisodeResult
+
+STAGES = ("render", "policy", "plan", "execute")
+
+
+def summarize(results: list[EpisodeResult]) -> dict:
+    """Per-task and average success, steps and seconds per stage (mean per episode)."""
+    by_task: dict[str, list[EpisodeResult]] = defaultdict(list)
+    for r in results:
+        by_task[r.task].append(r)
+    tasks = {}
+    for task, rs in sorted(by_task.items()):
+        n = len(rs)
+        tasks[task] = {
+            "episodes": n,
+            "successes": sum(r.success for r in rs),
+            "success_rate": sum(r.success for r in rs) / n,
+            "mean_steps": sum(r.steps for r in rs) / n,
+            "seconds_per_episode": {s: sum(getattr(r.times, s) for r in rs) / n for s in STAGES},
+            "failures": {r.seed: r.error or r.state for r in rs if not r.success},
+        }
+    rates = [t["success_rate"] for t in tasks.values()]
+    return {
+        "tasks": tasks,
+        "average_success_rate": sum(rates) / len(rates) if rates else 0.0,
+        "episodes": len(results),
+    }
+
+
+def markdown_table(summary: dict, title: str) -> str:
+    lines = [f"## {title}", "",
+             "| task | success | episodes | mean steps | " + " | ".join(
+                 f"{s} s/ep" for s in STAGES) + " |",
+             "|---|---:|---:|---:|" + "---:|" * len(STAGES)]
+    for task, t in summary["tasks"].items():
+        secs = " | ".join(f"{t['seconds_per_episode'][s]:.2f}" for s in STAGES)
+        lines.append(f"| {task} | {100 * t['success_rate']:.0f}% | {t['episodes']} | "
+                     f"{t['mean_steps']:.1f} | {secs} |")
+    lines.append(f"| **average** | **{100 * summary['average_success_rate']:.1f}%** | "
+                 f"{summary['episodes']} | | " + " | " * (len(STAGES) - 1) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
+                 command: str = "") -> dict:
+    """Write results.json, results.md and success.png into ``out_dir``; returns the summary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results)
+    (out / "results.json").write_text(json.dumps(
+        {"title": title, "command": command, "summary": summary,
+         "episodes": [asdict(r) for r in results]}, indent=2))
+    text = markdown_table(summary, title)
+    if command:
+        text = f"{text}\nProduced by:\n\n```bash\n{command}\n```\n"
+    (out / "results.md").write_text(text)
+    names = list(summary["tasks"])
+    rates = [100 * summary["tasks"][n]["success_rate"] for n in names]
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.8 * len(names) + 2), 3.5))
+    ax.bar(names, rates, color="tab:blue")
+    ax.axhline(100 * summary["average_success_rate"], color="tab:red", linestyle="--",
+               label=f"average {100 * summary['average_success_rate']:.1f}%")
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("success (%)")
+    ax.set_title(title)
+    ax.legend(loc="lower right")
+    plt.setp(ax.get_xticklabels(), rotation=30, ha="right")
+    fig.tight_layout()
+    fig.savefig(out / "success.png", dpi=120)
+    plt.close(fig)
+    return summary

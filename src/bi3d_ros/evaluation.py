@@ -1,0 +1,105 @@
+"""Drive episodes of a running bi3d stack over ROS and collect their results.
+
+``StackClient`` is the evaluator's view of the stack: it resets episodes through the
+``reset_episode`` service and follows ``episode_status``, ``policy_status`` and
+``plan_status`` until each episode ends, adding up the time every stage reports.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import defaultdict
+
+from rclpy.node import Node
+
+from bi3d.eval.closed_loop import EpisodeResult, StageTimes
+from bi3d_msgs.msg import EpisodeStatus, PlanStatus, PolicyStatus
+from bi3d_msgs.srv import ResetEpisode
+from bi3d_ros import qos, topics
+
+_STATE_NAMES = {EpisodeStatus.STATE_SUCCESS: "SUCCESS", EpisodeStatus.STATE_STEP_LIMIT:
+                "STEP_LIMIT", EpisodeStatus.STATE_ERROR: "ERROR"}
+
+
+class StackClient(Node):
+    """Spun by an executor in another thread; ``run_episode`` blocks the caller."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("evaluator", namespace=topics.NAMESPACE, **kwargs)
+        self._lock = threading.Lock()
+        # Every status seen, by episode id: statuses can arrive before the reset reply.
+        self._episode_statuses: dict[str, list[EpisodeStatus]] = defaultdict(list)
+        self._policy_times: dict[str, dict[int, float]] = defaultdict(dict)
+        self._plan_times: dict[str, dict[int, float]] = defaultdict(dict)
+        self._reset = self.create_client(ResetEpisode, topics.RESET_EPISODE)
+        self.create_subscription(EpisodeStatus, topics.EPISODE_STATUS, self._on_episode,
+                                 qos.STATUS_RECORDER)
+        self.create_subscription(PolicyStatus, topics.POLICY_STATUS, self._on_policy,
+                                 qos.STATUS_RECORDER)
+        self.create_subscription(PlanStatus, topics.PLAN_STATUS, self._on_plan,
+                                 qos.STATUS_RECORDER)
+
+    def _on_episode(self, msg: EpisodeStatus) -> None:
+        with self._lock:
+            self._episode_statuses[msg.episode_id].append(msg)
+
+    def _on_policy(self, msg: PolicyStatus) -> None:
+        with self._lock:
+            self._policy_times[msg.episode_id][msg.step] = msg.inference_time
+
+    def _on_plan(self, msg: PlanStatus) -> None:
+        with self._lock:
+            self._plan_times[msg.episode_id][msg.step] = msg.planning_time
+
+    def wait_for_stack(self, timeout: float) -> None:
+        if not self._reset.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"no reset_episode service after {timeout} s: is the sim "
+                               "bridge running (and on this ROS_DOMAIN_ID)?")
+
+    def _final(self, episode_id: str) -> EpisodeStatus | None:
+        with self._lock:
+            ended = [s for s in self._episode_statuses.get(episode_id, [])
+                     if s.state in _STATE_NAMES]
+        return ended[0] if ended else None
+
+    def _stage_times(self, episode_id: str) -> StageTimes:
+        with self._lock:
+            statuses = list(self._episode_statuses.get(episode_id, []))
+            policy = self._policy_times.get(episode_id, {})
+            plan = self._plan_times.get(episode_id, {})
+            times = StageTimes(policy=sum(policy.values()), plan=sum(plan.values()))
+        per_step: dict[int, EpisodeStatus] = {}
+        for s in statuses:  # one RUNNING status per step carries that step's times
+            if s.error_code == EpisodeStatus.NONE:
+                per_step.setdefault(s.step, s)
+        times.render = sum(s.render_time for s in per_step.values()
+                           if s.state == EpisodeStatus.STATE_RUNNING)
+        times.execute = sum(s.execute_time for s in per_step.values())
+        return times
+
+    def run_episode(self, task: str, variation: int, seed: int,
+                    timeout: float) -> EpisodeResult:
+        """Reset (task, variation, seed) and wait until the sim reports the episode's end."""
+        future = self._reset.call_async(
+            ResetEpisode.Request(task=task, variation=variation, seed=seed))
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                return EpisodeResult(task, variation, seed, False, 0, "ERROR",
+                                     "reset_episode did not answer")
+            time.sleep(0.01)
+        reply = future.result()
+        if not reply.success:
+            return EpisodeResult(task, variation, seed, False, 0, "ERROR", reply.message)
+        final = None
+        while final is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+            final = self._final(reply.episode_id)
+        times = self._stage_times(reply.episode_id)
+        if final is None:
+            return EpisodeResult(task, variation, seed, False, 0, "ERROR",
+                                 f"episode did not end within {timeout} s", times)
+        return EpisodeResult(task, variation, seed, final.state == EpisodeStatus.STATE_SUCCESS,
+                             final.step, _STATE_NAMES[final.state],
+                             final.error_msg if final.error_code else "", times)
