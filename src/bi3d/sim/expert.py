@@ -129,8 +129,13 @@ class Expert:
             self._ik.close()
         self.scene.close()
 
-    def run(self, task_name: str, variation: int, seed: int) -> Demo:
-        """Reset ``task_name`` at (variation, seed), execute its expert, record the demo."""
+    def run(self, task_name: str, variation: int, seed: int,
+            before_keypose: Callable[[int, BimanualKeyposeData], None] | None = None) -> Demo:
+        """Reset ``task_name`` at (variation, seed), execute its expert, record the demo.
+
+        ``before_keypose(k, keypose)`` runs with the arms at rest before keypose k is
+        executed: where demo recording renders the observation that keypose answers.
+        """
         scene = self.scene
         task = make_task(task_name)
         instruction = task.reset(scene, variation, seed)
@@ -140,7 +145,9 @@ class Expert:
         rec.record()  # frame 0: the state the first observation sees
         frames: list[int] = []
         error = ""
-        for kp in keyposes:
+        for k, kp in enumerate(keyposes):
+            if before_keypose is not None:
+                before_keypose(k, kp)
             try:
                 seg = self.motion.plan(scene.joint_positions(), kp, scene.config.frame_dt)
             except IKError as exc:
