@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from bi3d.sim.cameras import Cameras
 from bi3d.sim.config import SceneConfig
 from bi3d.sim.execution import execute_trajectory, validate_trajectory
@@ -83,12 +85,25 @@ class BimanualSim:
         """The scripted expert's keyposes from the current state (call right after reset)."""
         return self._task().expert_keyposes(self.scene)
 
-    def expert_demo(self, task: str, variation: int, seed: int) -> Demo:
-        """Reset and run the scripted expert (dense demo); leaves the scene at its end."""
+    def expert_demo(self, task: str, variation: int, seed: int,
+                    before_keypose: Callable[[int, BimanualKeyposeData], None] | None = None
+                    ) -> Demo:
+        """Reset and run the scripted expert (dense demo); leaves the scene at its end.
+
+        ``before_keypose(k, keypose)`` runs at rest before each keypose; ``observation()``
+        works inside it (demo recording renders there).
+        """
         if self._expert is None:
             self._expert = Expert(self.scene)
-        demo = self._expert.run(task, variation, seed)
-        self.task, self.instruction = self._expert.task, demo.instruction
+        expert = self._expert
+
+        def enter_episode(k: int, kp: BimanualKeyposeData) -> None:
+            self.task, self.instruction = expert.task, expert.task.instruction
+            before_keypose(k, kp)
+
+        demo = expert.run(task, variation, seed,
+                          enter_episode if before_keypose is not None else None)
+        self.task, self.instruction = expert.task, demo.instruction
         return demo
 
     def close(self) -> None:
