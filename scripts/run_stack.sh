@@ -1,36 +1,61 @@
 #!/usr/bin/env bash
-# The main job: set up the environment, start the bi3d nodes as separate processes over
-# DDS on loopback, record everything to an MCAP bag, and print what was recorded.
-#   scripts/run_stack.sh [--out DIR]
-# Ctrl-C stops every node cleanly; the bag is finalised either way.
+# The main job: set up, start the bi3d stack (sim bridge, policy server, planner, recorder)
+# as separate processes over DDS on loopback, run a short closed-loop evaluation of the
+# shipped checkpoint, record every episode to an MCAP bag, and print the success table.
+#
+#   scripts/run_stack.sh [--checkpoint PT] [--tasks "a b"] [--episodes N] [--out DIR]
+#                        [--step-limit N]
+#
+# Ctrl-C (or the end of the evaluation) stops every node cleanly; bags are finalised.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+CHECKPOINT="$ROOT/checkpoints/bi3d_cpu.pt"
 OUT="$ROOT/runs/$(date +%Y%m%d_%H%M%S)"
+EPISODES=2
+TASKS=""
+STEP_LIMIT=10
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --checkpoint) CHECKPOINT="$2"; shift 2 ;;
+    --tasks) TASKS="$2"; shift 2 ;;
+    --episodes) EPISODES="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
-    *) echo "usage: $0 [--out DIR]" >&2; exit 2 ;;
+    --step-limit) STEP_LIMIT="$2"; shift 2 ;;
+    -h|--help) sed -n 2,9p "$0"; exit 0 ;;
+    *) echo "unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 
 bash "$ROOT/scripts/setup.sh"
 source "$ROOT/scripts/env.sh"
 mkdir -p "$OUT"
+if [[ -z "$TASKS" ]]; then  # the tasks the checkpoint was trained on
+  TASKS="$(python -m bi3d.policy.checkpoint_info --tasks "$CHECKPOINT")"
+fi
+IMAGE_SIZE="$(python -m bi3d.policy.checkpoint_info --image-size "$CHECKPOINT")"
+
 pids=()
 stop_all() {
+  trap - EXIT INT TERM
   for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null || true; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
 }
 trap stop_all EXIT INT TERM
+start() {  # start NAME [ros args]: one node in the background, its log in $OUT
+  local name="$1"; shift
+  "$ROOT/scripts/run_node.sh" "$name" --ros-args "$@" >"$OUT/$name.log" 2>&1 &
+  pids+=($!)
+}
 
-echo "[run_stack] logs and bags in $OUT (ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE})"
-"$ROOT/scripts/run_node.sh" recorder --ros-args -p bag_path:="$OUT/bag" \
-  -p "metadata:=[job=transport_check]" >"$OUT/recorder.log" 2>&1 &
-pids+=($!)
-# Until the simulator, planner and policy land, the stack is the transport check: five
-# 256x256 RGB-D views plus a bimanual keypose per message, recorded by a second process.
-"$ROOT/scripts/run_node.sh" sample_publisher --ros-args -p count:=5 -p rate_hz:=5.0 \
-  2>&1 | tee "$OUT/sample_publisher.log"
+echo "[run_stack] $OUT  (ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE})"
+start recorder -p output_dir:="$OUT/bags" -p "metadata:=[checkpoint=$CHECKPOINT]"
+start sim_bridge -p image_size:="$IMAGE_SIZE" -p step_limit:="$STEP_LIMIT"
+start planner
+start policy -p checkpoint:="$CHECKPOINT"
+
+# shellcheck disable=SC2086  # TASKS is a list of names
+bi3d_evaluate --tasks $TASKS --episodes "$EPISODES" --out "$OUT/eval" \
+  --title "closed loop, $(basename "$CHECKPOINT")"
 stop_all
-trap - EXIT INT TERM
-bi3d_bag_info "$OUT/bag"
+bi3d_bag_info "$OUT"/bags/* | grep -E "^(bag|messages|metadata)"
+echo "[run_stack] success table: $OUT/eval/results.md, bags: $OUT/bags"

@@ -60,6 +60,13 @@ def bi3d_typestore() -> Typestore:
     return store
 
 
+def ros_type_name(message: Any) -> str:
+    """``pkg/msg/Name`` of an rclpy message instance."""
+    cls = type(message)
+    package, kind = cls.__module__.split(".")[:2]
+    return f"{package}/{kind}/{cls.__name__}"
+
+
 class BagWriter:
     """Writes serialised messages into one MCAP bag directory.
 
@@ -95,6 +102,24 @@ class BagWriter:
         """Append a rosbags message object (serialised here)."""
         self.write_raw(topic, type_name, timestamp_ns,
                        self.typestore.serialize_cdr(message, type_name))
+
+    def write_message(self, topic: str, timestamp_ns: int, message: Any) -> None:
+        """Append an rclpy message (for bags written without a ROS graph, e.g. demos).
+
+        rclpy's serialisation leaves padding bytes uninitialised, which rosbags readers
+        may reject, so the CDR is normalised through rosbags before writing.
+        """
+        from rclpy.serialization import serialize_message
+
+        type_name = ros_type_name(message)
+        raw = serialize_message(message)
+        # rclpy may also append trailing bytes, which deserialize_cdr refuses; parse the
+        # message from the front with the type's own decoder and ignore what follows.
+        msgdef = self.typestore.get_msgdef(type_name)
+        decode = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+        parsed, _ = decode(memoryview(raw)[4:], 0, msgdef.cls, self.typestore)
+        self.write_raw(topic, type_name, timestamp_ns,
+                       self.typestore.serialize_cdr(parsed, type_name))
 
     def close(self) -> None:
         if not self._closed:

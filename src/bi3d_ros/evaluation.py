@@ -32,6 +32,7 @@ class StackClient(Node):
         self._episode_statuses: dict[str, list[EpisodeStatus]] = defaultdict(list)
         self._policy_times: dict[str, dict[int, float]] = defaultdict(dict)
         self._plan_times: dict[str, dict[int, float]] = defaultdict(dict)
+        self._policy_state: PolicyStatus | None = None
         self._reset = self.create_client(ResetEpisode, topics.RESET_EPISODE)
         self.create_subscription(EpisodeStatus, topics.EPISODE_STATUS, self._on_episode,
                                  qos.STATUS_RECORDER)
@@ -46,6 +47,7 @@ class StackClient(Node):
 
     def _on_policy(self, msg: PolicyStatus) -> None:
         with self._lock:
+            self._policy_state = msg
             self._policy_times[msg.episode_id][msg.step] = msg.inference_time
 
     def _on_plan(self, msg: PlanStatus) -> None:
@@ -53,9 +55,23 @@ class StackClient(Node):
             self._plan_times[msg.episode_id][msg.step] = msg.planning_time
 
     def wait_for_stack(self, timeout: float) -> None:
+        """Until the sim serves resets, the policy is READY and a planner listens."""
+        deadline = time.monotonic() + timeout
         if not self._reset.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"no reset_episode service after {timeout} s: is the sim "
                                "bridge running (and on this ROS_DOMAIN_ID)?")
+        while time.monotonic() < deadline:
+            with self._lock:
+                policy = self._policy_state
+            planner_up = self.count_publishers(topics.JOINT_TRAJECTORY) > 0
+            if planner_up and policy is not None and policy.state == PolicyStatus.STATE_READY:
+                return
+            if policy is not None and policy.state == PolicyStatus.STATE_ERROR:
+                raise RuntimeError(f"the policy server reports an error: {policy.error_msg}")
+            time.sleep(0.1)
+        raise TimeoutError(f"stack not ready after {timeout} s: policy status "
+                           f"{None if policy is None else policy.error_msg!r}, "
+                           f"planner {'up' if planner_up else 'not found'}")
 
     def _final(self, episode_id: str) -> EpisodeStatus | None:
         with self._lock:

@@ -1,0 +1,41 @@
+"""Print facts about a policy checkpoint for shell scripts.
+
+    python -m bi3d.policy.checkpoint_info --tasks CKPT        # "lift_ball push_box ..."
+    python -m bi3d.policy.checkpoint_info --image-size CKPT   # "128"
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bi3d.policy.interface import CheckpointError, load_checkpoint
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--tasks", action="store_true", help="tasks it was trained on")
+    what.add_argument("--image-size", action="store_true", help="camera image side it reads")
+    parser.add_argument("checkpoint")
+    args = parser.parse_args(argv)
+    try:
+        ckpt = load_checkpoint(args.checkpoint)
+    except CheckpointError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if args.tasks:
+        tasks = ckpt["extra"].get("tasks")
+        if not tasks:
+            print(f"error: {args.checkpoint} does not record its training tasks; pass --tasks",
+                  file=sys.stderr)
+            return 1
+        print(" ".join(tasks))
+    else:
+        print(ckpt["config"]["vision"]["image_size"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

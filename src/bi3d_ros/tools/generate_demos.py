@@ -1,0 +1,151 @@
+"""``bi3d_generate_demos``: scripted-expert demos, one MCAP bag per episode.
+
+Each episode (task, variation, seed) is reproducible: variation = seed % variations of
+the task unless ``--variation`` fixes it. Episodes run in parallel processes (one
+simulator each) with a progress bar; the throughput is printed at the end.
+
+    bi3d_generate_demos --tasks lift_ball push_box --episodes 20 --out data/demos
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from bi3d.sim.tasks import TASKS, make_task
+from bi3d.types import JointStateData
+
+TRAIN_SEED_START = 0
+
+
+@dataclass(frozen=True)
+class DemoJob:
+    task: str
+    variation: int
+    seed: int
+    image_size: int
+    out_dir: str
+
+
+@dataclass(frozen=True)
+class DemoOutcome:
+    job: DemoJob
+    path: str
+    success: bool
+    keyposes: int
+    error: str
+
+
+_SIM = None  # one simulator per worker process, reused across its episodes
+
+
+def _sim(image_size: int):
+    global _SIM
+    from bi3d.sim.config import CameraConfig, SceneConfig
+    from bi3d.sim.env import BimanualSim
+
+    if _SIM is None or _SIM.cameras.config.image_size != image_size:
+        _SIM = BimanualSim(SceneConfig(cameras=CameraConfig(image_size=image_size)))
+    return _SIM
+
+
+def bag_name(task: str, variation: int, seed: int) -> str:
+    return f"{task}_v{variation}_s{seed:06d}"
+
+
+def record_demo(job: DemoJob) -> DemoOutcome:
+    """Run the expert of one episode and write its bag (in a worker process)."""
+    from bi3d import robot
+    from bi3d_ros.demo_bags import DemoRecording, write_demo_bag
+
+    sim = _sim(job.image_size)
+    episode_id = bag_name(job.task, job.variation, job.seed)
+    observations = []
+
+    def observe(k: int, keypose) -> None:
+        observations.append(sim.observation(episode_id, k))
+        keypose.episode_id, keypose.step = episode_id, k
+
+    demo = sim.expert_demo(job.task, job.variation, job.seed, before_keypose=observe)
+    names = robot.all_joint_names()
+    joint_states = [
+        (float(t), JointStateData(names, [*q, *f], [*qd, 0.0, 0.0, 0.0, 0.0]))
+        for t, q, qd, f in zip(demo.times, demo.joint_positions, demo.joint_velocities,
+                               demo.finger_positions, strict=True)
+    ]
+    recording = DemoRecording(job.task, job.variation, job.seed, demo.instruction, episode_id,
+                              demo.success, observations, demo.keyposes[:len(observations)],
+                              joint_states)
+    path = Path(job.out_dir) / episode_id
+    write_demo_bag(path, recording)
+    return DemoOutcome(job, str(path), demo.success, len(observations), demo.error)
+
+
+def make_jobs(tasks: list[str], episodes: int, seed_start: int, variation: int | None,
+              image_size: int, out_dir: Path) -> list[DemoJob]:
+    jobs = []
+    for task in tasks:
+        n_var = make_task(task).num_variations
+        for i in range(episodes):
+            seed = seed_start + i
+            var = seed % n_var if variation is None else variation
+            jobs.append(DemoJob(task, var, seed, image_size, str(out_dir)))
+    return jobs
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=sorted(TASKS), choices=sorted(TASKS),
+                        metavar="TASK", help="tasks (default: all)")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per task")
+    parser.add_argument("--seed-start", type=int, default=TRAIN_SEED_START)
+    parser.add_argument("--variation", type=int, default=None,
+                        help="fix the variation (default: seed %% number of variations)")
+    parser.add_argument("--image-size", type=int, default=128, choices=(64, 128, 256))
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--out", type=Path, required=True, help="folder for the bags")
+    args = parser.parse_args(argv)
+    if args.episodes < 1 or args.workers < 1:
+        parser.error("--episodes and --workers must be >= 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    jobs = make_jobs(args.tasks, args.episodes, args.seed_start, args.variation,
+                     args.image_size, args.out)
+    existing = [j for j in jobs if (args.out / bag_name(j.task, j.variation, j.seed)).exists()]
+    if existing:
+        print(f"skipping {len(existing)} episodes whose bags exist in {args.out}")
+        jobs = [j for j in jobs if j not in existing]
+    started = time.perf_counter()
+    outcomes: list[DemoOutcome] = []
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = [pool.submit(record_demo, j) for j in jobs]
+        for future in tqdm(as_completed(futures), total=len(futures), desc="demos", unit="demo"):
+            outcome = future.result()
+            outcomes.append(outcome)
+            if not outcome.success:
+                tqdm.write(f"expert failed: {outcome.job.task} seed {outcome.job.seed} "
+                           f"{outcome.error}")
+    minutes = (time.perf_counter() - started) / 60
+    ok = sum(o.success for o in outcomes)
+    print(f"{len(outcomes)} demos ({ok} successful) in {minutes:.2f} min: "
+          f"{len(outcomes) / max(minutes, 1e-9):.1f} demos/min with {args.workers} workers")
+    for task in args.tasks:
+        mine = [o for o in outcomes if o.job.task == task]
+        if mine:
+            print(f"  {task}: {sum(o.success for o in mine)}/{len(mine)} successful")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,41 @@
+"""Demo generation writes one readable bag per episode; the training samples read back
+pair each observation with the expert keypose that answers it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bi3d.types import CAMERA_NAMES
+from bi3d_ros.bag import bag_metadata, bag_topics
+from bi3d_ros.demo_bags import load_demo_samples, read_episode_samples
+from bi3d_ros.tools import generate_demos
+
+
+def test_generate_demos_cli_writes_bags_that_read_back_as_samples(tmp_path, capsys):
+    assert generate_demos.main(["--tasks", "lift_ball", "--episodes", "2", "--workers", "1",
+                                "--image-size", "64", "--out", str(tmp_path)]) == 0
+    assert "demos/min" in capsys.readouterr().out
+    bags = sorted(p for p in tmp_path.iterdir())
+    assert [b.name for b in bags] == ["lift_ball_v0_s000000", "lift_ball_v1_s000001"]
+    meta = bag_metadata(bags[1])
+    assert meta["task"] == "lift_ball" and meta["seed"] == "1" and meta["variation"] == "1"
+    assert meta["success"] == "true" and meta["instruction"]
+    topics = bag_topics(bags[0])
+    assert topics["/bi3d/joint_states"][1] > 50  # dense
+    samples = read_episode_samples(bags[0])
+    assert len(samples) == topics["/bi3d/keypose"][1] == topics["/bi3d/observation"][1] >= 2
+    for step, (obs, kp) in enumerate(samples):
+        assert obs.step == kp.step == step
+        assert [c.name for c in obs.cameras] == list(CAMERA_NAMES)
+        assert obs.cameras[0].rgb.shape == (64, 64, 3)
+        assert obs.instruction == bag_metadata(bags[0])["instruction"]
+        assert kp.policy_name == "expert"
+    # The first keypose moves the hands: targets differ from where they start.
+    obs0, kp0 = samples[0]
+    assert np.linalg.norm(kp0.poses[0].position - obs0.ee_poses[0].position) > 0.01
+    all_samples, per_task = load_demo_samples([tmp_path])
+    assert per_task == {"lift_ball": 2} and len(all_samples) >= 4
+    # Generation is reproducible and skips existing bags.
+    assert generate_demos.main(["--tasks", "lift_ball", "--episodes", "2", "--workers", "1",
+                                "--image-size", "64", "--out", str(tmp_path)]) == 0
+    assert "skipping 2 episodes" in capsys.readouterr().out
