@@ -115,6 +115,7 @@ class BimanualPlanner:
         self.ik = {arm: PandaIK(arm) for arm in robot.ARMS}
         res = self.config.checking_resolution
         self.rrt = RRTConnectPlanner(LOWER14, UPPER14, self.world.is_valid, res)
+        self._fine_rrt: RRTConnectPlanner | None = None  # for thin-obstacle retries, lazily
         self._arm_rrt: dict[str, RRTConnectPlanner] = {}  # baseline's 7-D planners, lazily
         self.vel_limit = np.tile(robot.JOINT_VELOCITY_LIMIT, 2) * self.config.velocity_scaling
         self.acc_limit = (
@@ -204,25 +205,26 @@ class BimanualPlanner:
             path, sampled = self._decoupled_motion(start, goal, timing)
             t = time.perf_counter()
         else:
-            t = time.perf_counter()
-            direct = motion_valid(start, goal, self.world.is_valid, cfg.checking_resolution)
-            raw = (
-                np.stack([start, goal]) if direct else self.rrt.solve(start, goal, cfg.time_budget)
-            )
-            timing.solve = time.perf_counter() - t
-            if raw is None:
+            # Thin obstacles can slip between checks ~resolution apart (a 2 cm wall vs. a
+            # hand moving ~4 cm per 0.04 rad); every output point is checked too, and a
+            # motion failing that is planned again at a quarter of the resolution.
+            for refine, res in enumerate((cfg.checking_resolution, cfg.checking_resolution / 4)):
+                path, direct = self._motion(start, goal, res, refine > 0, timing)
+                t = time.perf_counter()
+                sampled = parameterize(path, self.vel_limit, self.acc_limit).sample(
+                    cfg.sample_period
+                )
+                if all(self.world.is_valid(q) for q in sampled[1]):
+                    break
+                timing.parameterise += time.perf_counter() - t
+            else:
                 raise _PlanFailedError(
                     PlanResult(
                         PlanStatusCode.NO_PATH,
-                        f"RRTConnect found no path within the time budget of {cfg.time_budget} s",
+                        "every path found collided between checks; lower checking_resolution",
                         goal_q=goal,
                     )
                 )
-            t = time.perf_counter()
-            path = self._simplify_checked(raw)
-            timing.simplify = time.perf_counter() - t
-            t = time.perf_counter()
-            sampled = parameterize(path, self.vel_limit, self.acc_limit).sample(cfg.sample_period)
         traj = self._trajectory(*sampled, fingers, keypose.gripper_open)
         timing.parameterise += time.perf_counter() - t
         return PlanResult(
@@ -235,6 +237,33 @@ class BimanualPlanner:
             direct=direct,
             collision_checks=self.world.checks,
         )
+
+    def _motion(
+        self, start: np.ndarray, goal: np.ndarray, res: float, fine: bool, timing: PlanTiming
+    ) -> tuple[np.ndarray, bool]:
+        """Straight line or RRTConnect at resolution ``res``, then simplified and re-checked."""
+        cfg = self.config
+        t = time.perf_counter()
+        direct = motion_valid(start, goal, self.world.is_valid, res)
+        if direct:
+            raw = np.stack([start, goal])
+        else:
+            if fine and self._fine_rrt is None:
+                self._fine_rrt = RRTConnectPlanner(LOWER14, UPPER14, self.world.is_valid, res)
+            raw = (self._fine_rrt if fine else self.rrt).solve(start, goal, cfg.time_budget)
+        timing.solve += time.perf_counter() - t
+        if raw is None:
+            raise _PlanFailedError(
+                PlanResult(
+                    PlanStatusCode.NO_PATH,
+                    f"RRTConnect found no path within the time budget of {cfg.time_budget} s",
+                    goal_q=goal,
+                )
+            )
+        t = time.perf_counter()
+        path = self._simplify_checked(raw, resolution=res)
+        timing.simplify += time.perf_counter() - t
+        return path, direct
 
     def _prepare(
         self,
