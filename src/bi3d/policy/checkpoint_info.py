@@ -1,7 +1,7 @@
 """Print facts about a policy checkpoint for shell scripts.
 
-    python -m bi3d.policy.checkpoint_info --tasks CKPT        # "lift_ball push_box ..."
-    python -m bi3d.policy.checkpoint_info --image-size CKPT   # "128"
+python -m bi3d.policy.checkpoint_info --tasks CKPT        # "lift_ball push_box ..."
+python -m bi3d.policy.checkpoint_info --image-size CKPT   # "128"
 """
 
 from __future__ import annotations
@@ -13,8 +13,9 @@ from bi3d.policy.interface import CheckpointError, load_checkpoint
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--tasks", action="store_true", help="tasks it was trained on")
     what.add_argument("--image-size", action="store_true", help="camera image side it reads")
@@ -28,8 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.tasks:
         tasks = ckpt["extra"].get("tasks")
         if not tasks:
-            print(f"error: {args.checkpoint} does not record its training tasks; pass --tasks",
-                  file=sys.stderr)
+            print(
+                f"error: {args.checkpoint} does not record its training tasks; pass --tasks",
+                file=sys.stderr,
+            )
             return 1
         print(" ".join(tasks))
     else:

@@ -25,7 +25,8 @@ def load_policy(path: str | Path, device: str = "cpu") -> Policy:
     loader = LOADERS.get(name)
     if loader is None:
         raise CheckpointError(
-            f"{path} holds a {name!r} policy; this build can load {sorted(LOADERS)}")
+            f"{path} holds a {name!r} policy; this build can load {sorted(LOADERS)}"
+        )
     return loader(path, device)
 
 

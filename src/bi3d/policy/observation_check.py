@@ -12,8 +12,9 @@ import numpy as np
 from bi3d.types import ObservationData
 
 
-def observation_problems(obs: ObservationData, cameras: tuple[str, ...],
-                         input_size: int) -> list[str]:
+def observation_problems(
+    obs: ObservationData, cameras: tuple[str, ...], input_size: int
+) -> list[str]:
     """Human-readable problems of ``obs`` for a policy reading ``cameras`` at ``input_size``².
 
     Images may be larger than the model input (they are resized down), never smaller.
@@ -25,7 +26,8 @@ def observation_problems(obs: ObservationData, cameras: tuple[str, ...],
     if missing:
         problems.append(
             f"cameras {missing} missing: the policy reads {list(cameras)}, "
-            f"the observation has {sorted(by_name)}")
+            f"the observation has {sorted(by_name)}"
+        )
     for name in cameras:
         frame = by_name.get(name)
         if frame is None:
@@ -36,7 +38,8 @@ def observation_problems(obs: ObservationData, cameras: tuple[str, ...],
         if h != w or h < input_size:
             problems.append(
                 f"camera {name}: image is {w}x{h}; the policy needs square images of at least "
-                f"{input_size}x{input_size}")
+                f"{input_size}x{input_size}"
+            )
         if not np.all(np.isfinite(frame.depth)):
             bad = int(np.count_nonzero(~np.isfinite(frame.depth)))
             problems.append(f"camera {name}: depth has {bad} non-finite pixels (NaN or inf)")

@@ -22,8 +22,9 @@ TINY_CAMERAS = ("front", "left_shoulder", "right_shoulder")
 
 def tiny_config(**diffusion) -> PolicyConfig:
     return PolicyConfig(
-        vision=VisionConfig(cameras=TINY_CAMERAS, image_size=64, backbone_channels=32,
-                            context_tokens=96),
+        vision=VisionConfig(
+            cameras=TINY_CAMERAS, image_size=64, backbone_channels=32, context_tokens=96
+        ),
         language=LanguageConfig(backend="hash"),
         denoiser=DenoiserConfig(width=60, heads=2, layers=2, context_layers=1),
         diffusion=DiffusionConfig(**diffusion),

@@ -12,10 +12,18 @@ from bi3d.policy.config import (
 
 def test_presets_and_round_trip():
     cpu, paper = preset("cpu"), preset("paper")
-    assert (cpu.vision.image_size, cpu.vision.context_tokens, cpu.denoiser.width,
-            cpu.denoiser.layers) == (128, 256, 120, 4)
-    assert (paper.vision.image_size, paper.vision.context_tokens, paper.denoiser.width,
-            paper.denoiser.layers) == (256, 1024, 192, 6)
+    assert (
+        cpu.vision.image_size,
+        cpu.vision.context_tokens,
+        cpu.denoiser.width,
+        cpu.denoiser.layers,
+    ) == (128, 256, 120, 4)
+    assert (
+        paper.vision.image_size,
+        paper.vision.context_tokens,
+        paper.denoiser.width,
+        paper.denoiser.layers,
+    ) == (256, 1024, 192, 6)
     for cfg in (cpu, paper, PolicyConfig(num_arms=1, single_arm="left")):
         assert PolicyConfig.from_dict(cfg.to_dict()) == cfg
 

@@ -28,8 +28,11 @@ def test_overfits_a_handful_of_demos(tiny_samples):
     for pred, (_, target) in zip(preds, tiny_samples, strict=True):
         for arm in range(2):
             err = np.linalg.norm(pred.poses[arm].position - target.poses[arm].position)
-            ang = np.degrees(quaternion_angle(pred.poses[arm].orientation_xyzw,
-                                              target.poses[arm].orientation_xyzw))
+            ang = np.degrees(
+                quaternion_angle(
+                    pred.poses[arm].orientation_xyzw, target.poses[arm].orientation_xyzw
+                )
+            )
             assert err < 0.01, f"position error {err * 100:.2f} cm"
             assert ang < 5.0, f"rotation error {ang:.2f} deg"
             assert pred.gripper_open[arm] == target.gripper_open[arm]

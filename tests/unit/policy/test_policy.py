@@ -26,7 +26,7 @@ def test_predict_returns_a_valid_bimanual_keypose(tiny_samples):
 
 
 def test_reset_makes_predictions_reproducible(tiny_samples):
-    policy = Bi3DPolicy(tiny_config(sampler="ddpm"))
+    policy = Bi3DPolicy(tiny_config(sampler="ddpm", train_timesteps=20, sampler_steps=5))
     policy.fit_stats(tiny_samples)
     obs = tiny_samples[1][0]
     a = policy.predict(obs).poses[0].position
@@ -86,8 +86,9 @@ def test_checkpoint_round_trip_and_config_mismatch(tiny_samples, tmp_path):
     policy.reset()
     loaded.seed = policy.seed
     loaded.reset()
-    np.testing.assert_allclose(policy.predict(obs).poses[1].position,
-                               loaded.predict(obs).poses[1].position, atol=1e-6)
+    np.testing.assert_allclose(
+        policy.predict(obs).poses[1].position, loaded.predict(obs).poses[1].position, atol=1e-6
+    )
     other = tiny_config()
     other.denoiser.layers = 3
     with pytest.raises(CheckpointError, match=r"denoiser\.layers: checkpoint 2 != current 3"):

@@ -1,0 +1,118 @@
+"""ObservationData / BimanualKeyposeData <-> the model's tensor dicts (see model.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812 (torch idiom)
+from torch import Tensor
+
+from bi3d.geometry import pose_to_matrix, quaternion_to_rotation_6d
+from bi3d.policy.config import PolicyConfig
+from bi3d.types import BimanualKeyposeData, ObservationData
+
+
+class ObservationError(ValueError):
+    """The observation cannot be fed to the policy; the message says why."""
+
+
+def check_observation(obs: ObservationData, cfg: PolicyConfig) -> None:
+    """Raise ``ObservationError`` for a missing camera, mismatched shapes or bad depth."""
+    by_name = {c.name: c for c in obs.cameras}
+    missing = [n for n in cfg.vision.cameras if n not in by_name]
+    if missing:
+        raise ObservationError(
+            f"observation lacks cameras {missing}; the policy needs {list(cfg.vision.cameras)}"
+        )
+    for name in cfg.vision.cameras:
+        cam = by_name[name]
+        if cam.rgb.ndim != 3 or cam.rgb.shape[2] != 3 or cam.rgb.dtype != np.uint8:
+            raise ObservationError(
+                f"camera {name}: rgb must be (H, W, 3) uint8, got {cam.rgb.shape} {cam.rgb.dtype}"
+            )
+        if cam.depth.shape != cam.rgb.shape[:2]:
+            raise ObservationError(
+                f"camera {name}: depth {cam.depth.shape} does not match rgb {cam.rgb.shape[:2]}"
+            )
+        if not np.all(np.isfinite(cam.depth)):
+            raise ObservationError(f"camera {name}: depth has NaN or infinite values")
+        if np.asarray(cam.intrinsics).shape != (3, 3):
+            raise ObservationError(f"camera {name}: intrinsics must be a 3x3 matrix")
+
+
+def _resize_camera(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, size: int):
+    H, W = depth.shape
+    r = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)
+    d = torch.from_numpy(np.asarray(depth, dtype=np.float32))
+    if (size, size) == (H, W):
+        return r, d, torch.as_tensor(K, dtype=torch.float32)
+    r = F.interpolate(r[None].float(), (size, size), mode="bilinear", antialias=True)[0]
+    r = r.round().clamp(0, 255).to(torch.uint8)
+    d = F.interpolate(d[None, None], (size, size), mode="nearest")[0, 0]
+    K = np.array(K, dtype=np.float64)
+    sx, sy = size / W, size / H
+    # Pixel centres sit at integer coordinates: u' = (u + 0.5) s - 0.5.
+    K[0, 0], K[0, 2] = K[0, 0] * sx, (K[0, 2] + 0.5) * sx - 0.5
+    K[1, 1], K[1, 2] = K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5
+    return r, d, torch.as_tensor(K, dtype=torch.float32)
+
+
+def observation_tensors(obs: ObservationData, cfg: PolicyConfig) -> dict:
+    """One observation -> unbatched tensors: rgb (N, 3, S, S) uint8, depth (N, S, S) float16,
+    intrinsics (N, 3, 3), cam_to_world (N, 4, 4), proprio_pos (A, 3), proprio_rot (A, 6),
+    proprio_open (A,), instruction (str)."""
+    check_observation(obs, cfg)
+    by_name = {c.name: c for c in obs.cameras}
+    rgbs, depths, Ks, Ts = [], [], [], []
+    for name in cfg.vision.cameras:
+        cam = by_name[name]
+        r, d, K = _resize_camera(cam.rgb, cam.depth, cam.intrinsics, cfg.vision.image_size)
+        rgbs.append(r)
+        depths.append(d)
+        Ks.append(K)
+        T = pose_to_matrix(cam.pose.position, cam.pose.orientation_xyzw)
+        Ts.append(torch.as_tensor(T, dtype=torch.float32))
+    arms = cfg.arm_indices
+    pos = np.stack([obs.ee_poses[a].position for a in arms])
+    quat = np.stack([obs.ee_poses[a].orientation_xyzw for a in arms])
+    return {
+        "rgb": torch.stack(rgbs),
+        "depth": torch.stack(depths).to(torch.float16),
+        "intrinsics": torch.stack(Ks),
+        "cam_to_world": torch.stack(Ts),
+        "proprio_pos": torch.as_tensor(pos, dtype=torch.float32),
+        "proprio_rot": torch.as_tensor(quaternion_to_rotation_6d(quat), dtype=torch.float32),
+        "proprio_open": torch.tensor([bool(obs.gripper_open[a]) for a in arms]),
+        "instruction": obs.instruction,
+    }
+
+
+def target_tensors(target: BimanualKeyposeData, cfg: PolicyConfig) -> dict[str, Tensor]:
+    """Expert keypose -> target_pos (A, 3), target_rot (A, 6), target_open / ignore (A,)."""
+    arms = cfg.arm_indices
+    pos = np.stack([target.poses[a].position for a in arms])
+    quat = np.stack([target.poses[a].orientation_xyzw for a in arms])
+    return {
+        "target_pos": torch.as_tensor(pos, dtype=torch.float32),
+        "target_rot": torch.as_tensor(quaternion_to_rotation_6d(quat), dtype=torch.float32),
+        "target_open": torch.tensor([bool(target.gripper_open[a]) for a in arms]),
+        "target_ignore": torch.tensor([bool(target.ignore_collision[a]) for a in arms]),
+    }
+
+
+def collate(items: list[dict], language_encoder) -> dict:
+    """Stack per-sample dicts into a batch; instructions become lang (B, L, E) + lang_mask."""
+    batch: dict = {}
+    for key in items[0]:
+        if key in ("instruction", "key"):
+            continue
+        batch[key] = torch.stack([it[key] for it in items])
+    batch["depth"] = batch["depth"].float()
+    batch["lang"], batch["lang_mask"] = language_encoder.encode([it["instruction"] for it in items])
+    if "key" in items[0]:
+        batch["keys"] = [it["key"] for it in items]
+    return batch
+
+
+def to_device(batch: dict, device: torch.device | str) -> dict:
+    return {k: v.to(device) if isinstance(v, Tensor) else v for k, v in batch.items()}

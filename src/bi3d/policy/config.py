@@ -1,0 +1,308 @@
+"""Typed configuration of Bi3D Diffuser Actor, with presets and plain-dict serialisation.
+
+Every value is validated in ``__post_init__`` with a message that says how to fix it.
+``PolicyConfig.to_dict()`` / ``PolicyConfig.from_dict()`` round-trip through plain
+Python types only (no eval, no pickled classes), which is what checkpoints store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from bi3d.types import CAMERA_NAMES
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message says which and how to fix it."""
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
+
+
+@dataclass
+class VisionConfig:
+    """Per-camera RGB-D → 3D feature tokens."""
+
+    cameras: tuple[str, ...] = CAMERA_NAMES
+    image_size: int = 128  # square model input; observations are resized to it
+    backbone: str = "small_cnn"  # "small_cnn" (trained) or "mobilenet_v2" (ImageNet, frozen)
+    backbone_channels: int = 64  # small_cnn output channels
+    context_tokens: int = 256  # farthest-point-sampled context set size
+    depth_pooling: str = "center"  # "center" pixel or "average" of each 1/8 patch
+    # Points outside this world box (x, y, z min / max, m) never enter the context set.
+    scene_bounds: tuple[float, ...] = (-0.3, -1.0, 0.55, 1.5, 1.0, 1.8)
+    bf16_backbone: bool = True  # bf16 autocast for the convolutions (AMX: 1.6-2.5x on CPU)
+    cache_frozen_features: bool = True  # mobilenet_v2 only: features cached per sample
+
+    def __post_init__(self) -> None:
+        self.cameras = tuple(self.cameras)
+        self.scene_bounds = tuple(float(v) for v in self.scene_bounds)
+        _check(len(self.cameras) >= 1, "vision.cameras is empty: list at least one camera name")
+        _check(
+            len(set(self.cameras)) == len(self.cameras),
+            f"vision.cameras has duplicates {self.cameras}: list each camera once",
+        )
+        _check(
+            self.image_size >= 16 and self.image_size % 8 == 0,
+            f"vision.image_size={self.image_size}: use a multiple of 8 that is >= 16 (e.g. 128)",
+        )
+        _check(
+            self.backbone in ("small_cnn", "mobilenet_v2"),
+            f"vision.backbone={self.backbone!r}: choose 'small_cnn' or 'mobilenet_v2'",
+        )
+        _check(self.backbone_channels >= 8, "vision.backbone_channels must be >= 8")
+        n_feat = len(self.cameras) * (self.image_size // 8) ** 2
+        _check(
+            1 <= self.context_tokens <= n_feat,
+            f"vision.context_tokens={self.context_tokens}: must be in [1, {n_feat}] "
+            f"(cameras x (image_size/8)^2 feature pixels)",
+        )
+        _check(
+            self.depth_pooling in ("center", "average"),
+            f"vision.depth_pooling={self.depth_pooling!r}: choose 'center' or 'average'",
+        )
+        b = self.scene_bounds
+        _check(
+            len(b) == 6 and all(b[i] < b[i + 3] for i in range(3)),
+            f"vision.scene_bounds={b}: give (xmin, ymin, zmin, xmax, ymax, zmax) with min < max",
+        )
+
+
+@dataclass
+class LanguageConfig:
+    backend: str = "minilm"  # "minilm" (offline all-MiniLM-L6-v2) or "hash" (tests, no weights)
+    embed_dim: int = 384  # per-token width of the backend
+    max_tokens: int = 32
+
+    def __post_init__(self) -> None:
+        _check(
+            self.backend in ("minilm", "hash"),
+            f"language.backend={self.backend!r}: choose 'minilm' or 'hash'",
+        )
+        _check(
+            self.backend != "minilm" or self.embed_dim == 384,
+            f"language.embed_dim={self.embed_dim}: MiniLM token embeddings are 384 wide",
+        )
+        _check(self.max_tokens >= 2, "language.max_tokens must be >= 2")
+
+
+@dataclass
+class DenoiserConfig:
+    width: int = 120
+    heads: int = 4
+    layers: int = 4
+    context_layers: int = 1  # language-conditioned self-attention over the scene tokens
+    ffn_mult: int = 2
+    dropout: float = 0.0
+    # 3D RoPE wavelengths (m): shortest resolves centimetres, longest spans the workspace.
+    rope_min_wavelength: float = 0.02
+    rope_max_wavelength: float = 4.0
+
+    def __post_init__(self) -> None:
+        _check(
+            self.width % self.heads == 0,
+            f"denoiser.width={self.width} is not divisible by heads={self.heads}",
+        )
+        head_dim = self.width // self.heads
+        _check(
+            head_dim % 6 == 0,
+            f"denoiser head dim width/heads={head_dim} must be a multiple of 6 for 3D RoPE "
+            f"(x, y, z rotation pairs); e.g. width=120 heads=4, or width=192 heads=8",
+        )
+        _check(self.layers >= 1, "denoiser.layers must be >= 1")
+        _check(self.context_layers >= 0, "denoiser.context_layers must be >= 0")
+        _check(self.ffn_mult >= 1, "denoiser.ffn_mult must be >= 1")
+        _check(0.0 <= self.dropout < 1.0, "denoiser.dropout must be in [0, 1)")
+        _check(
+            0 < self.rope_min_wavelength < self.rope_max_wavelength,
+            "denoiser.rope_min_wavelength must be > 0 and < rope_max_wavelength",
+        )
+
+
+@dataclass
+class DiffusionConfig:
+    objective: str = "ddpm"  # "ddpm" (noise prediction, paper) or "flow" (flow matching)
+    # What the network predicts: "epsilon" (the paper's noise / flow velocity) or "sample"
+    # (the clean pose; converges faster on tiny data sets).
+    prediction: str = "epsilon"
+    train_timesteps: int = 100
+    position_schedule: str = "scaled_linear"
+    rotation_schedule: str = "squaredcos_cap_v2"
+    beta_start: float = 1e-4
+    beta_end: float = 0.02
+    sampler: str = "ddim"  # default for predict(): "ddpm", "ddim" (ddpm objective) or "flow"
+    sampler_steps: int = 10  # ddim / flow steps (ddpm always uses train_timesteps)
+    clip_sample: bool = True  # clip predicted clean poses to [-1, 1] (normalised space)
+
+    def __post_init__(self) -> None:
+        _check(
+            self.objective in ("ddpm", "flow"),
+            f"diffusion.objective={self.objective!r}: choose 'ddpm' or 'flow'",
+        )
+        _check(
+            self.prediction in ("epsilon", "sample"),
+            f"diffusion.prediction={self.prediction!r}: choose 'epsilon' or 'sample'",
+        )
+        schedules = ("scaled_linear", "linear", "squaredcos_cap_v2")
+        for name in ("position_schedule", "rotation_schedule"):
+            _check(
+                getattr(self, name) in schedules,
+                f"diffusion.{name}={getattr(self, name)!r}: choose one of {schedules}",
+            )
+        _check(self.train_timesteps >= 2, "diffusion.train_timesteps must be >= 2")
+        _check(0 < self.beta_start < self.beta_end < 1, "need 0 < beta_start < beta_end < 1")
+        _check(
+            self.sampler in ("ddpm", "ddim", "flow"),
+            f"diffusion.sampler={self.sampler!r}: choose 'ddpm', 'ddim' or 'flow'",
+        )
+        _check(
+            (self.sampler == "flow") == (self.objective == "flow"),
+            f"diffusion.sampler={self.sampler!r} does not fit objective={self.objective!r}: "
+            "use sampler 'ddpm'/'ddim' with objective 'ddpm', and 'flow' with 'flow'",
+        )
+        _check(
+            1 <= self.sampler_steps <= self.train_timesteps,
+            f"diffusion.sampler_steps={self.sampler_steps}: must be in "
+            f"[1, train_timesteps={self.train_timesteps}]",
+        )
+
+
+@dataclass
+class TrainingConfig:
+    batch_size: int = 16
+    lr: float = 1e-4
+    lr_schedule: str = "constant"  # "constant" (paper) or "cosine" decay to 0 at `iterations`
+    weight_decay: float = 5e-3
+    iterations: int = 10000
+    position_loss_weight: float = 30.0
+    rotation_loss_weight: float = 10.0
+    open_loss_weight: float = 1.0
+    ignore_collision_loss_weight: float = 1.0
+    augment_scale: tuple[float, float] = (0.75, 1.25)  # image + point-cloud rescale range
+    augment_prob: float = 0.5
+    grad_clip: float = 1.0
+    checkpoint_every: int = 1000
+    log_every: int = 50
+    seed: int = 0
+    bound_margin: float = 0.05  # m added around the training set's keypose bounds
+
+    def __post_init__(self) -> None:
+        self.augment_scale = tuple(float(v) for v in self.augment_scale)
+        _check(self.batch_size >= 1, "training.batch_size must be >= 1")
+        _check(self.lr > 0, "training.lr must be > 0 (paper: 1e-4)")
+        _check(
+            self.lr_schedule in ("constant", "cosine"),
+            f"training.lr_schedule={self.lr_schedule!r}: choose 'constant' or 'cosine'",
+        )
+        _check(self.iterations >= 1, "training.iterations must be >= 1")
+        lo, hi = self.augment_scale
+        _check(
+            0 < lo <= 1 <= hi,
+            f"training.augment_scale={self.augment_scale}: need 0 < low <= 1 <= high",
+        )
+        _check(0 <= self.augment_prob <= 1, "training.augment_prob must be in [0, 1]")
+        _check(self.checkpoint_every >= 1 and self.log_every >= 1, "intervals must be >= 1")
+        _check(self.bound_margin >= 0, "training.bound_margin must be >= 0 m")
+
+
+@dataclass
+class PolicyConfig:
+    """The whole policy. ``num_arms`` 2 = Bi3D, 1 = single-arm 3D Diffuser Actor."""
+
+    num_arms: int = 2
+    single_arm: str = "right"  # which arm a 1-arm policy drives; the other holds its pose
+    vision: VisionConfig = field(default_factory=VisionConfig)
+    language: LanguageConfig = field(default_factory=LanguageConfig)
+    denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.num_arms in (1, 2), f"num_arms={self.num_arms}: use 2 (Bi3D) or 1 (3DDA)")
+        _check(
+            self.single_arm in ("left", "right"),
+            f"single_arm={self.single_arm!r}: choose 'left' or 'right'",
+        )
+
+    @property
+    def arm_indices(self) -> tuple[int, ...]:
+        """Indices into (left, right) of the arms the model predicts."""
+        if self.num_arms == 2:
+            return (0, 1)
+        return (0,) if self.single_arm == "left" else (1,)
+
+    def to_dict(self) -> dict[str, Any]:
+        return _to_plain(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PolicyConfig:
+        """Build from a plain dict; unknown keys raise ``ConfigError`` naming them."""
+        sections = {
+            "vision": VisionConfig,
+            "language": LanguageConfig,
+            "denoiser": DenoiserConfig,
+            "diffusion": DiffusionConfig,
+            "training": TrainingConfig,
+        }
+        top = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - top
+        _check(not unknown, f"unknown config keys {sorted(unknown)}; known: {sorted(top)}")
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key in sections:
+                known = {f.name for f in dataclasses.fields(sections[key])}
+                bad = set(value) - known
+                _check(not bad, f"unknown keys {sorted(bad)} in config section '{key}'")
+                kwargs[key] = sections[key](**value)
+            else:
+                kwargs[key] = value
+        return cls(**kwargs)
+
+    def architecture_dict(self) -> dict[str, Any]:
+        """The part that must match for weights to be loadable (training knobs excluded)."""
+        d = self.to_dict()
+        d.pop("training")
+        d["diffusion"] = {
+            k: v for k, v in d["diffusion"].items() if k not in ("sampler", "sampler_steps")
+        }
+        d["vision"] = {
+            k: v
+            for k, v in d["vision"].items()
+            if k not in ("bf16_backbone", "cache_frozen_features")
+        }
+        return d
+
+
+def _to_plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+def cpu_preset() -> PolicyConfig:
+    """Default: 128² images, 256 context tokens, width 120, 4 layers (2-core CPU)."""
+    return PolicyConfig()
+
+
+def paper_preset() -> PolicyConfig:
+    """Paper scale: 256² images, ≈1024 context tokens, width 192, 6 layers."""
+    return PolicyConfig(
+        vision=VisionConfig(image_size=256, context_tokens=1024, backbone_channels=96),
+        denoiser=DenoiserConfig(width=192, heads=8, layers=6, context_layers=2),
+        diffusion=DiffusionConfig(sampler="ddpm", sampler_steps=100),
+        training=TrainingConfig(batch_size=8),
+    )
+
+
+PRESETS = {"cpu": cpu_preset, "paper": paper_preset}
+
+
+def preset(name: str) -> PolicyConfig:
+    _check(name in PRESETS, f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name]()

@@ -1,0 +1,44 @@
+"""In-memory keypose dataset: (ObservationData, expert BimanualKeyposeData) pairs decoded
+once into compact tensors (uint8 RGB, float16 depth), multi-task by construction."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import torch
+from torch import Tensor
+
+from bi3d.policy.batching import observation_tensors, target_tensors
+from bi3d.policy.config import PolicyConfig
+from bi3d.types import BimanualKeyposeData, ObservationData
+
+Sample = tuple[ObservationData, BimanualKeyposeData]
+
+
+class KeyposeDataset(torch.utils.data.Dataset):
+    def __init__(self, samples: Iterable[Sample], cfg: PolicyConfig) -> None:
+        self.cfg = cfg
+        self.items: list[dict] = []
+        self.tasks: list[str] = []
+        for i, (obs, target) in enumerate(samples):
+            item = observation_tensors(obs, cfg)
+            item.update(target_tensors(target, cfg))
+            # Stable key for the frozen-backbone feature cache.
+            item["key"] = f"{obs.episode_id}/{obs.step}/{i}"
+            self.items.append(item)
+            self.tasks.append(obs.task)
+        if not self.items:
+            raise ValueError("the dataset is empty: pass at least one (observation, keypose) pair")
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int) -> dict:
+        return self.items[index]
+
+    def position_bounds(self, margin: float) -> Tensor:
+        """(A, 2, 3) per-arm min / max of target positions, widened by ``margin`` m."""
+        pos = torch.stack([it["target_pos"] for it in self.items])  # (S, A, 3)
+        lo = pos.min(0).values - margin
+        hi = pos.max(0).values + margin
+        return torch.stack([lo, hi], dim=1)

@@ -1,0 +1,222 @@
+"""Bi3D Diffuser Actor: scene/language/proprio context + a diffusion denoiser over one
+keypose token per arm.
+
+Batch dict (A = model arms, N = cameras):
+  rgb (B, N, 3, H, W) uint8, depth (B, N, H, W) m, intrinsics (B, N, 3, 3),
+  cam_to_world (B, N, 4, 4), lang (B, L, E), lang_mask (B, L) bool,
+  proprio_pos (B, A, 3) world m, proprio_rot (B, A, 6), proprio_open (B, A),
+  training targets: target_pos (B, A, 3), target_rot (B, A, 6), target_open (B, A),
+  target_ignore (B, A); optional keys (list[str], feature cache), augment_scales (list[float]).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F  # noqa: N812 (torch idiom)
+from torch import Tensor, nn
+
+from bi3d.policy.config import PolicyConfig
+from bi3d.policy.diffusion import Diffusion
+from bi3d.policy.layers import ContextLayer, DenoiserLayer, Rotary
+from bi3d.policy.rope import RotaryPositionEncoding3D
+from bi3d.policy.vision import SceneEncoder
+
+
+class StatsMissingError(RuntimeError):
+    """The model's normalisation statistics were never set."""
+
+
+def timestep_embedding(t: Tensor, dim: int) -> Tensor:
+    """Sinusoidal embedding (B,) -> (B, dim)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)
+    args = t.float()[:, None] * freqs[None]
+    emb = torch.cat([args.cos(), args.sin()], dim=-1)
+    return F.pad(emb, (0, dim % 2))
+
+
+def _mlp(cin: int, dim: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(cin, dim), nn.GELU(), nn.Linear(dim, dim))
+
+
+@dataclass
+class Context:
+    """Everything the denoiser reuses across steps for one batch of observations."""
+
+    layer_kv: list[tuple[tuple[Tensor, Tensor], tuple[Tensor, Tensor]]]  # (scene, lang) per layer
+    scene_mask: Tensor  # (B, P + A) bool
+    lang_mask: Tensor  # (B, L) bool
+    cond: Tensor  # (B, D) proprioception part of the FiLM condition
+
+
+class Bi3DDiffuserActor(nn.Module):
+    def __init__(self, cfg: PolicyConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        d = cfg.denoiser
+        D, A = d.width, cfg.num_arms
+        self.num_arms = A
+        self.encoder = SceneEncoder(cfg.vision, D)
+        self.lang_proj = nn.Sequential(nn.Linear(cfg.language.embed_dim, D), nn.LayerNorm(D))
+        self.context_layers = nn.ModuleList(
+            ContextLayer(D, d.heads, d.ffn_mult, d.dropout) for _ in range(d.context_layers)
+        )
+        self.rope = RotaryPositionEncoding3D(
+            D // d.heads, d.rope_min_wavelength, d.rope_max_wavelength
+        )
+        self.hand_embed = nn.Embedding(A, D)
+        self.proprio_embed = _mlp(3 + 6 + 1, D)
+        self.proprio_cond = nn.Linear(A * D, D)
+        self.pose_embed = _mlp(3 + 6, D)
+        self.time_embed = _mlp(D, D)
+        self.layers = nn.ModuleList(
+            DenoiserLayer(D, d.heads, d.ffn_mult, d.dropout) for _ in range(d.layers)
+        )
+        self.out_norm = nn.LayerNorm(D)
+        self.pos_head = nn.Linear(D, 3)
+        self.rot_head = nn.Linear(D, 6)
+        self.open_head = nn.Linear(D, 1)
+        self.ignore_head = nn.Linear(D, 1)
+        # Per-arm workspace bounds (A, 2, 3): [lo, hi] of the keypose positions, world m.
+        self.register_buffer("pos_bounds", torch.zeros(A, 2, 3))
+        self.register_buffer("stats_ready", torch.tensor(False))
+        self.diffusion = Diffusion(cfg.diffusion)
+
+    # ---- normalisation --------------------------------------------------------------
+    def set_stats(self, pos_bounds: Tensor) -> None:
+        """pos_bounds (A, 2, 3) lower / upper corner per arm."""
+        if pos_bounds.shape != self.pos_bounds.shape:
+            raise ValueError(f"pos_bounds must be {tuple(self.pos_bounds.shape)}")
+        if not bool((pos_bounds[:, 1] > pos_bounds[:, 0]).all()):
+            raise ValueError("pos_bounds upper corner must exceed the lower one on every axis")
+        self.pos_bounds.copy_(pos_bounds)
+        self.stats_ready.fill_(True)
+
+    def _require_stats(self) -> None:
+        if not bool(self.stats_ready):
+            raise StatsMissingError(
+                "normalisation stats are not set: call policy.fit_stats(samples) on the "
+                "training set before training, or load a checkpoint that contains them"
+            )
+
+    def normalize_pos(self, pos: Tensor) -> Tensor:
+        lo, hi = self.pos_bounds[:, 0], self.pos_bounds[:, 1]
+        return 2 * (pos - lo) / (hi - lo) - 1
+
+    def denormalize_pos(self, pos: Tensor) -> Tensor:
+        lo, hi = self.pos_bounds[:, 0], self.pos_bounds[:, 1]
+        return (pos + 1) / 2 * (hi - lo) + lo
+
+    # ---- context (once per observation) ---------------------------------------------
+    def encode(self, batch: dict) -> Context:
+        self._require_stats()
+        tokens, points, valid = self.encoder(
+            batch["rgb"],
+            batch["depth"],
+            batch["intrinsics"],
+            batch["cam_to_world"],
+            augment_scales=batch.get("augment_scales"),
+            cache_keys=batch.get("keys"),
+        )
+        lang = self.lang_proj(batch["lang"])
+        lang_mask = batch["lang_mask"]
+        rotary = self.rope(points)
+        for layer in self.context_layers:
+            tokens = layer(tokens, rotary, lang, lang_mask)
+        prop_pos = batch["proprio_pos"]
+        prop_in = torch.cat(
+            [
+                self.normalize_pos(prop_pos),
+                batch["proprio_rot"],
+                batch["proprio_open"].float()[..., None] * 2 - 1,
+            ],
+            dim=-1,
+        )
+        prop = self.proprio_embed(prop_in) + self.hand_embed.weight
+        scene = torch.cat([tokens, prop], dim=1)
+        scene_pos = torch.cat([points, prop_pos], dim=1)
+        scene_mask = torch.cat([valid, torch.ones_like(valid[:, : self.num_arms])], dim=1)
+        scene_rotary = self.rope(scene_pos)
+        layer_kv = [layer.context_kv(scene, scene_rotary, lang) for layer in self.layers]
+        return Context(layer_kv, scene_mask, lang_mask, self.proprio_cond(prop.flatten(1)))
+
+    # ---- denoiser (every step) ------------------------------------------------------
+    def denoise(
+        self, ctx: Context, pos_t: Tensor, rot_t: Tensor, t: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Normalised noisy pos (B, A, 3), rot (B, A, 6), timestep (B,) ->
+        pos out (B, A, 3), rot out (B, A, 6), open logit (B, A), ignore logit (B, A)."""
+        D = self.cfg.denoiser.width
+        x = self.pose_embed(torch.cat([pos_t, rot_t], dim=-1)) + self.hand_embed.weight
+        cond = self.time_embed(timestep_embedding(t, D)) + ctx.cond
+        # Queries sit at their current noisy position in the world (clamped: pure noise
+        # would put them metres away, where RoPE phases carry no information).
+        rotary: Rotary = self.rope(self.denormalize_pos(pos_t.clamp(-1.5, 1.5)))
+        for layer, (scene_kv, lang_kv) in zip(self.layers, ctx.layer_kv, strict=True):
+            x = layer(x, rotary, cond, scene_kv, lang_kv, ctx.lang_mask, ctx.scene_mask)
+        x = self.out_norm(x)
+        return (
+            self.pos_head(x),
+            self.rot_head(x),
+            self.open_head(x)[..., 0],
+            self.ignore_head(x)[..., 0],
+        )
+
+    # ---- training -------------------------------------------------------------------
+    def forward(self, batch: dict) -> dict[str, Tensor]:
+        """Training losses: 30·L1(pos) + 10·L1(rot) + BCE(open) + BCE(ignore collision)."""
+        tc = self.cfg.training
+        ctx = self.encode(batch)
+        pos0 = self.normalize_pos(batch["target_pos"])
+        rot0 = batch["target_rot"]
+        pos_t, rot_t, t, tgt_pos, tgt_rot = self.diffusion.training_inputs(pos0, rot0)
+        pos_out, rot_out, open_logit, ignore_logit = self.denoise(ctx, pos_t, rot_t, t)
+        losses = {
+            "position": F.l1_loss(pos_out, tgt_pos),
+            "rotation": F.l1_loss(rot_out, tgt_rot),
+            "open": F.binary_cross_entropy_with_logits(open_logit, batch["target_open"].float()),
+            "ignore_collision": F.binary_cross_entropy_with_logits(
+                ignore_logit, batch["target_ignore"].float()
+            ),
+        }
+        losses["loss"] = (
+            tc.position_loss_weight * losses["position"]
+            + tc.rotation_loss_weight * losses["rotation"]
+            + tc.open_loss_weight * losses["open"]
+            + tc.ignore_collision_loss_weight * losses["ignore_collision"]
+        )
+        return losses
+
+    # ---- inference ------------------------------------------------------------------
+    @torch.no_grad()
+    def sample(
+        self,
+        batch: dict,
+        sampler: str | None = None,
+        steps: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> dict[str, Tensor]:
+        """-> pos (B, A, 3) world m, rot6d (B, A, 6), open (B, A) prob, ignore (B, A) prob."""
+        dc = self.cfg.diffusion
+        sampler = sampler or dc.sampler
+        steps = steps or dc.sampler_steps
+        ctx = self.encode(batch)
+        B = batch["rgb"].shape[0]
+        pos, rot, open_logit, ignore_logit = self.diffusion.sample(
+            lambda p, r, t: self.denoise(ctx, p, r, t),
+            B,
+            self.num_arms,
+            sampler,
+            steps,
+            batch["rgb"].device,
+            generator,
+        )
+        return {
+            "pos": self.denormalize_pos(pos),
+            "rot6d": rot,
+            "open": torch.sigmoid(open_logit),
+            "ignore": torch.sigmoid(ignore_logit),
+        }

@@ -1,0 +1,267 @@
+"""Training loop and CLI for Bi3D Diffuser Actor.
+
+    python -m bi3d.policy.train --samples demos.pkl --out runs/cpu
+    python -m bi3d.policy.train --synthetic 16 --iterations 200 --out /tmp/run --language hash
+    torchrun --nproc_per_node 2 -m bi3d.policy.train --synthetic 8 --iterations 20 --out /tmp/ddp
+
+Data-parallel under torchrun (gloo on CPU, nccl on GPU): every rank draws its own batches
+from the same in-memory dataset with its own seed; rank 0 writes checkpoints and plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pickle
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+
+from bi3d.policy.config import PolicyConfig, preset
+from bi3d.policy.dataset import KeyposeDataset, Sample
+from bi3d.policy.policy import Bi3DPolicy
+
+LOSS_KEYS = ("loss", "position", "rotation", "open", "ignore_collision")
+
+
+def load_samples(paths: Iterable[str | Path]) -> list[Sample]:
+    """Training pairs from pickle files (a list of (ObservationData, BimanualKeyposeData), or a
+    dict with key "samples") or folders of them. Only load pickles you wrote yourself.
+
+    Bag folders are read by the data layer (``bi3d.data``), which converts them to pairs.
+    """
+    out: list[Sample] = []
+    for path in map(Path, paths):
+        if path.is_dir():
+            files = sorted(path.glob("*.pkl"))
+            if not files:
+                raise NotImplementedError(
+                    f"{path} has no *.pkl sample files; bag folders are read by bi3d.data "
+                    "(convert them to pickled (ObservationData, BimanualKeyposeData) pairs)"
+                )
+        else:
+            files = [path]
+        for f in files:
+            with open(f, "rb") as fh:
+                data = pickle.load(fh)
+            if isinstance(data, dict):
+                data = data["samples"]
+            out.extend((obs, tgt) for obs, tgt in data)
+    return out
+
+
+def _dist_info() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    return rank, world
+
+
+def save_loss_curve(history: dict[str, list[float]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    it = history["iteration"]
+    axes[0].plot(it, history["loss"], label="total")
+    axes[0].set_yscale("log")
+    axes[0].set_title("training loss (30·pos + 10·rot + BCE)")
+    for key in LOSS_KEYS[1:]:
+        axes[1].plot(it, history[key], label=key)
+    axes[1].set_yscale("log")
+    axes[1].legend()
+    axes[1].set_title("components")
+    for ax in axes:
+        ax.set_xlabel("iteration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def train(
+    policy: Bi3DPolicy,
+    data: KeyposeDataset | Iterable[Sample],
+    out_dir: str | Path | None = None,
+    iterations: int | None = None,
+    resume: str | Path | None = None,
+    progress: bool = True,
+) -> dict[str, list[float]]:
+    """Train ``policy`` in place; returns the loss history (means over each log window).
+
+    Fits the normalisation stats on ``data`` unless they are set (or resumed).
+    """
+    tc = policy.cfg.training
+    iterations = iterations or tc.iterations
+    rank, world = _dist_info()
+    ds = data if isinstance(data, KeyposeDataset) else policy.make_dataset(data)
+    if not bool(policy.model.stats_ready):
+        policy.fit_stats(ds)
+    model = policy.model
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
+    history: dict[str, list[float]] = {k: [] for k in ("iteration", *LOSS_KEYS)}
+    start = 0
+    if resume is not None and Path(resume).is_file():
+        extra = policy.load_weights(resume)
+        opt.load_state_dict(extra["optimizer"])
+        start, history = int(extra["iteration"]), extra["history"]
+    ddp_model: torch.nn.Module = model
+    if world > 1:
+        if not dist.is_initialized():
+            dist.init_process_group("nccl" if policy.device.type == "cuda" else "gloo")
+        ddp_model = torch.nn.parallel.DistributedDataParallel(
+            model,
+            device_ids=[policy.device.index] if policy.device.type == "cuda" else None,
+            find_unused_parameters=False,
+        )
+    gen = torch.Generator().manual_seed(tc.seed + 1000 * rank + start)
+    torch.manual_seed(tc.seed + 1000 * rank + start)  # diffusion noise / timesteps
+    out = Path(out_dir) if out_dir is not None else None
+    bar = None
+    if progress and rank == 0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=iterations, initial=start, desc="train", dynamic_ncols=True)
+    window: dict[str, list[float]] = {k: [] for k in LOSS_KEYS}
+    lo, hi = tc.augment_scale
+    model.train()
+    for it in range(start, iterations):
+        if tc.lr_schedule == "cosine":
+            for group in opt.param_groups:
+                group["lr"] = 0.5 * tc.lr * (1 + math.cos(math.pi * it / iterations))
+        idx = torch.randint(0, len(ds), (tc.batch_size,), generator=gen).tolist()
+        batch = policy.collate([ds[i] for i in idx])
+        aug = torch.rand(tc.batch_size, generator=gen) < tc.augment_prob
+        scales = lo + (hi - lo) * torch.rand(tc.batch_size, generator=gen)
+        batch["augment_scales"] = [float(s) if a else 1.0 for s, a in zip(scales, aug, strict=True)]
+        losses = ddp_model(batch)
+        opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        if tc.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)
+        opt.step()
+        for k in LOSS_KEYS:
+            window[k].append(float(losses[k].detach()))
+        step = it + 1
+        if step % tc.log_every == 0 or step == iterations:
+            history["iteration"].append(step)
+            for k in LOSS_KEYS:
+                history[k].append(sum(window[k]) / len(window[k]))
+                window[k].clear()
+            if bar is not None:
+                bar.set_postfix(loss=f"{history['loss'][-1]:.3f}")
+        if bar is not None:
+            bar.update(1)
+        due = step % tc.checkpoint_every == 0 or step == iterations
+        if out is not None and rank == 0 and due:
+            extra = {"optimizer": opt.state_dict(), "iteration": step, "history": history}
+            policy.save(out / "checkpoint_last.pt", extra)
+            if history["iteration"]:
+                save_loss_curve(history, out / "loss_curve.png")
+    if bar is not None:
+        bar.close()
+    if world > 1:
+        dist.barrier()
+    return history
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m bi3d.policy.train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--samples", nargs="+", help="pickled sample lists or folders of them")
+    src.add_argument("--bags", nargs="+", help="demo bag folders (read through bi3d.data)")
+    src.add_argument("--synthetic", type=int, help="N synthetic box scenes (smoke tests)")
+    p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
+    p.add_argument("--config", help="JSON file with a full config dict (overrides --preset)")
+    p.add_argument("--out", required=True, help="folder for checkpoints and the loss curve")
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--lr", type=float)
+    p.add_argument("--objective", choices=["ddpm", "flow"])
+    p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
+    p.add_argument("--language", choices=["minilm", "hash"])
+    p.add_argument("--checkpoint-every", type=int)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint_last.pt")
+    p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads per process")
+    return p.parse_args(argv)
+
+
+def _config_from_args(args: argparse.Namespace) -> PolicyConfig:
+    if args.config:
+        cfg_dict = json.loads(Path(args.config).read_text())
+    else:
+        cfg_dict = preset(args.preset).to_dict()
+    tr, di = cfg_dict["training"], cfg_dict["diffusion"]
+    for arg, key in (
+        ("iterations", "iterations"),
+        ("batch_size", "batch_size"),
+        ("lr", "lr"),
+        ("checkpoint_every", "checkpoint_every"),
+        ("seed", "seed"),
+    ):
+        if getattr(args, arg) is not None:
+            tr[key] = getattr(args, arg)
+    if args.objective == "flow":
+        di.update(objective="flow", sampler="flow")
+    elif args.objective == "ddpm":
+        di.update(objective="ddpm", sampler="ddim" if di["sampler"] == "flow" else di["sampler"])
+    if args.backbone:
+        cfg_dict["vision"]["backbone"] = args.backbone
+    if args.language:
+        cfg_dict["language"]["backend"] = args.language
+    return PolicyConfig.from_dict(cfg_dict)
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = _parse(argv)
+    torch.set_num_threads(args.threads)
+    cfg = _config_from_args(args)
+    rank, world = _dist_info()
+    device = args.device
+    if device == "cuda" and world > 1:
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
+    if args.samples:
+        samples = load_samples(args.samples)
+    elif args.bags:
+        samples = load_samples(args.bags)
+    else:
+        from bi3d.policy.synthetic import make_samples
+
+        samples = make_samples(
+            args.synthetic,
+            seed=cfg.training.seed,
+            image_size=cfg.vision.image_size,
+            cameras=cfg.vision.cameras,
+        )
+    out = Path(args.out)
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    policy = Bi3DPolicy(cfg, device=device, seed=cfg.training.seed)
+    t0 = time.time()
+    resume = out / "checkpoint_last.pt" if args.resume else None
+    history = train(policy, samples, out, resume=resume)
+    if rank == 0:
+        print(
+            f"trained {history['iteration'][-1] if history['iteration'] else 0} iterations "
+            f"in {time.time() - t0:.1f} s on {world} process(es); "
+            f"final loss {history['loss'][-1]:.4f}; checkpoint {out / 'checkpoint_last.pt'}"
+        )
+    if world > 1 and dist.is_initialized():
+        dist.destroy_process_group()
+
+
+if __name__ == "__main__":
+    main()
