@@ -99,12 +99,12 @@ def camera_poses(ee_poses: tuple[Pose, Pose]) -> dict[str, tuple[np.ndarray, np.
     table_c = np.array([0.55, 0.0, TABLE_TOP_HEIGHT])
     eyes = {
         "front": (np.array([1.6, 0.0, 1.45]), table_c),
-        "left_shoulder": (np.array([0.1, 0.75, 1.4]), [*table_c, 0.1, -0.2, 0]),
-        "right_shoulder": (np.array([0.1, -0.75, 1.4]), [*table_c, 0.1, 0.2, 0]),
+        "left_shoulder": (np.array([0.1, 0.75, 1.4]), table_c + np.array([0.1, -0.2, 0.0])),
+        "right_shoulder": (np.array([0.1, -0.75, 1.4]), table_c + np.array([0.1, 0.2, 0.0])),
     }
     for arm, pose in zip(("left", "right"), ee_poses, strict=True):
-        eye = [*pose.position, 0.0, 0.0, 0.05]
-        eyes[f"{arm}_wrist"] = (eye, [*eye, 0.25, 0.0, -0.5])
+        eye = pose.position + np.array([0.0, 0.0, 0.05])
+        eyes[f"{arm}_wrist"] = (eye, eye + np.array([0.25, 0.0, -0.5]))
     return {name: (eye, look_at(eye, tgt)) for name, (eye, tgt) in eyes.items()}
 
 
