@@ -2,14 +2,36 @@
 and the scene objects of the latest observation.
 
 One check = set 14 joints, move held objects with their hand, one broadphase+narrowphase
-pass (``performCollisionDetection``), then filter the contact list by the pair rules:
+pass (``performCollisionDetection``), then filter the contact list by the pair rules.
+"Robot" below means the arm links, hand and fingers of either arm, plus held objects.
 
-- arm-arm, arm-table and self-collision are always checked (PyBullet skips parent-child
-  link pairs; link7-hand and the finger pair touch in every pose and are disabled);
-- scene objects are static, so object-object and object-table pairs cost nothing;
-- a held object (``Attachment``) moves with its hand, its contacts with that hand are
-  disabled, and it counts as part of its arm for the ignore-collision flags;
-- ``ignore_collision[arm]`` (PerAct2) drops that arm's contacts with scene objects only.
+1. Only pairs that involve the robot are checked: arm-arm, self-collision, arm-table,
+   arm-object, and a held object against anything but its holders' hands. Two scene
+   objects never make a configuration invalid (a drawer in its cabinet, rope segments
+   resting on each other, a cube on a plate), nor do two links of one object ("body/link"
+   names share the "body" prefix). PyBullet skips parent-child link pairs; link7-hand and
+   the finger pair touch in every pose and are disabled.
+2. ``ignore_collision[arm]`` (PerAct2/RLBench): that arm, and objects it holds, ignore their
+   contacts with scene objects and the table: the keypose approaches them on purpose.
+   Arm-arm and self-collision stay checked. An object held by the other arm is a scene
+   object for this rule (a hand-over: the receiving hand reaches into the held item).
+3. Held objects move rigidly with their primary holder's TCP and never collide with the
+   hand, fingers or link7 (``GRASP_LINKS``) of any holder. The sim reports one holder
+   (``SceneObjectState.attached_to``, the primary); at ``set_objects`` the world also
+   infers holding from the geometry at the start configuration (``_infer_holders``):
+   - a closed gripper (a finger more than ``CLOSED_MARGIN`` inside the open width) whose
+     two fingers are both within ``HOLD_DISTANCE`` of a free object holds it (friction
+     grasps the sim does not report);
+   - a closed gripper with any grasp link within ``HOLD_DISTANCE`` of an object another
+     hand holds holds it too (two-handed objects: tray, ball, a hand-over);
+   - of a multi-link object reported held (the sim marks every link of the body), only
+     the links within ``HOLD_DISTANCE`` of a holder's grasp links are held (the drawer,
+     not the cabinet it slides in); when none is that close, every reported link is.
+4. Start contacts (``allow_start_contacts``): contacts of the robot with objects or the
+   table that exist at the start configuration, up to a depth, are allowed along the
+   motion as long as that link pair gets no deeper than at the start (plus
+   ``contact_tolerance``): the path may slide along or leave a resting contact, never
+   push further in. Arm-arm and self-collision get no such allowance.
 
 Body names in results: ``left_arm``, ``right_arm``, ``table``, and each object's name.
 """
@@ -37,6 +59,12 @@ ALWAYS_TOUCHING_LINKS = ((6, 8), (9, 10))
 # Links of the hand that hold an object: its contacts with them are grasp, not collision.
 GRASP_LINKS = (6, 7, 8, 9, 10, 11)
 ARM_BODY = {"left": "left_arm", "right": "right_arm"}
+# Holding inference (rule 3): a link within this distance (m) of an object touches it (the
+# sim's own grasp test uses 6 mm), and a gripper whose finger is this far (m) inside its
+# open width is closed.
+HOLD_DISTANCE = 0.006
+CLOSED_MARGIN = 0.002
+_FINGERS = robot.URDF_FINGER_JOINT_INDICES
 
 
 @dataclass(frozen=True)
@@ -48,6 +76,11 @@ class Contact:
     body_b: str
     link_b: str
     distance: float
+
+
+def object_group(name: str) -> str:
+    """The body an object entry belongs to: "cabinet/drawer" -> "cabinet" (one per link)."""
+    return name.split("/", 1)[0]
 
 
 class CollisionWorld:
@@ -85,15 +118,19 @@ class CollisionWorld:
                 pb.setCollisionFilterPair(arm_id, arm_id, a, b, 0, physicsClientId=self.client)
             # The base stands at the table's edge; its mounting contact is not a collision.
             pb.setCollisionFilterPair(arm_id, self.table_id, -1, -1, 0, physicsClientId=self.client)
-        # body id -> name, and for objects: which arm holds them (None when free).
         self._names: dict[int, str] = {self.table_id: "table"}
-        self._arm_of_body: dict[int, str | None] = {self.table_id: None}
+        self._arm_of: dict[int, str] = {}  # arm body id -> arm
         for arm, arm_id in self.arm_ids.items():
             self._names[arm_id] = ARM_BODY[arm]
-            self._arm_of_body[arm_id] = arm
+            self._arm_of[arm_id] = arm
         self._arm_bodies = frozenset(self.arm_ids.values())
         self._objects: dict[str, int] = {}
-        self._held: dict[int, tuple[str, np.ndarray]] = {}  # body -> (arm, T_tcp_object)
+        self._group: dict[int, str] = {}  # object body id -> object_group(name)
+        # held object body -> holders (primary first); the primary's TCP carries it.
+        self._holders: dict[int, tuple[str, ...]] = {}
+        self._held: dict[int, np.ndarray] = {}  # held object body -> T_tcp_object of primary
+        # start contacts (rule 4): (body, link, body, link) sorted -> least distance allowed
+        self._allowed: dict[tuple[int, int, int, int], float] = {}
         self.ignore_collision: dict[str, bool] = {arm: False for arm in robot.ARMS}
         self._q = np.full(2 * robot.NUM_ARM_JOINTS, np.nan)
         self.check_arm_arm = True
@@ -113,41 +150,116 @@ class CollisionWorld:
     def object_names(self) -> list[str]:
         return list(self._objects)
 
+    @property
+    def holders(self) -> dict[str, tuple[str, ...]]:
+        """Held objects by name -> their holders, primary first (after inference)."""
+        return {self._names[b]: h for b, h in self._holders.items()}
+
     def set_fingers(self, finger_positions: np.ndarray) -> None:
         """Finger joints (4,): left f1 f2, right f1 f2 (m); they stay put while planning."""
         f = np.asarray(finger_positions, dtype=np.float64).reshape(4)
         for i, arm in enumerate(robot.ARMS):
-            for k, j in enumerate(robot.URDF_FINGER_JOINT_INDICES):
+            for k, j in enumerate(_FINGERS):
                 pb.resetJointState(self.arm_ids[arm], j, f[2 * i + k], physicsClientId=self.client)
 
     def set_ignore_collision(self, left: bool, right: bool) -> None:
         self.ignore_collision = {"left": bool(left), "right": bool(right)}
 
-    def set_objects(self, objects: list[SceneObjectState], q14: np.ndarray) -> None:
-        """Replace the scene objects; held ones keep their pose relative to the hand at q14."""
+    def set_objects(
+        self, objects: list[SceneObjectState], q14: np.ndarray, infer_holding: bool = True
+    ) -> None:
+        """Replace the scene objects; held ones keep their pose relative to the hand at q14.
+
+        Call ``set_fingers`` first: holding is inferred (module docstring, rule 3) from the
+        fingers and geometry at q14 unless ``infer_holding`` is False. Clears the start
+        contacts of ``allow_start_contacts``.
+        """
         for body in self._objects.values():
             pb.removeBody(body, physicsClientId=self.client)
-            del self._names[body], self._arm_of_body[body]
-        self._objects, self._held = {}, {}
+            del self._names[body]
+        self._objects, self._group, self._holders, self._held = {}, {}, {}, {}
+        self._allowed = {}
         self._set_arms(np.asarray(q14, dtype=np.float64))
+        reported: dict[int, str] = {}
+        states: dict[int, SceneObjectState] = {}
         for obj in objects:
             if obj.name in self._objects or obj.name in ("table", *ARM_BODY.values()):
                 raise ValueError(f"scene object name {obj.name!r} is not unique")
-            body = self._create_object(obj)
+            body = self._create_object(obj, held=False)
             self._objects[obj.name] = body
             self._names[body] = obj.name
+            self._group[body] = object_group(obj.name)
+            states[body] = obj
             arm = {Attachment.LEFT: "left", Attachment.RIGHT: "right"}.get(obj.attached_to)
-            self._arm_of_body[body] = arm
             if arm is not None:
-                t_obj = pose_to_matrix(obj.pose.position, obj.pose.orientation_xyzw)
-                self._held[body] = (arm, np.linalg.inv(self._tcp_matrix(arm)) @ t_obj)
-                for link in GRASP_LINKS:
-                    pb.setCollisionFilterPair(
-                        body, self.arm_ids[arm], -1, link, 0, physicsClientId=self.client
-                    )
+                reported[body] = arm
+        if infer_holding:
+            holders = self._infer_holders(reported)
+        else:
+            holders = {b: (a,) for b, a in reported.items()}
+        for old_body, hs in holders.items():
+            # Held objects are rebuilt dynamic (mass 1, never stepped) so Bullet checks them
+            # against the static table and objects; static objects skip each other for free.
+            obj = states[old_body]
+            pb.removeBody(old_body, physicsClientId=self.client)
+            del self._names[old_body], self._group[old_body]
+            body = self._create_object(obj, held=True)
+            self._objects[obj.name] = body
+            self._names[body] = obj.name
+            self._group[body] = object_group(obj.name)
+            self._holders[body] = hs
+            t_obj = pose_to_matrix(obj.pose.position, obj.pose.orientation_xyzw)
+            self._held[body] = np.linalg.inv(self._tcp_matrix(hs[0])) @ t_obj
         self._q[:] = np.nan  # held objects must be re-placed on the next check
 
-    def _create_object(self, obj: SceneObjectState) -> int:
+    def _near(self, arm: str, body: int, links: tuple[int, ...]) -> list[bool]:
+        """Per link of ``arm``: within HOLD_DISTANCE of object ``body``."""
+        return [
+            bool(
+                pb.getClosestPoints(
+                    self.arm_ids[arm],
+                    body,
+                    HOLD_DISTANCE,
+                    linkIndexA=li,
+                    physicsClientId=self.client,
+                )
+            )
+            for li in links
+        ]
+
+    def _closed(self, arm: str) -> bool:
+        f = [
+            pb.getJointState(self.arm_ids[arm], j, physicsClientId=self.client)[0] for j in _FINGERS
+        ]
+        return min(f) < robot.FINGER_OPEN_WIDTH - CLOSED_MARGIN
+
+    def _infer_holders(self, reported: dict[int, str]) -> dict[int, tuple[str, ...]]:
+        """Holders per held object body at the current arms and fingers (rule 3)."""
+        closed = {arm: self._closed(arm) for arm in robot.ARMS}
+        holders: dict[int, list[str]] = {}
+        # Multi-link bodies reported held: keep the links a holder's hand is touching.
+        by_group: dict[str, list[int]] = {}
+        for body in reported:
+            by_group.setdefault(self._group[body], []).append(body)
+        for bodies in by_group.values():
+            touched = [b for b in bodies if any(self._near(reported[b], b, GRASP_LINKS))]
+            for b in touched if len(bodies) > 1 and touched else bodies:
+                holders[b] = [reported[b]]
+        # Friction grasps the sim does not report: a closed gripper with both fingers on it.
+        for body in self._objects.values():
+            if body in holders or self._group[body] in by_group:
+                continue
+            for arm in robot.ARMS:
+                if closed[arm] and all(self._near(arm, body, _FINGERS)):
+                    holders.setdefault(body, []).append(arm)
+        # Two-handed: the other closed hand touching a held object holds it too.
+        for body, hs in holders.items():
+            for arm in robot.ARMS:
+                if arm not in hs and closed[arm] and any(self._near(arm, body, GRASP_LINKS)):
+                    hs.append(arm)
+        return {b: tuple(hs) for b, hs in holders.items()}
+
+    def _create_object(self, obj: SceneObjectState, held: bool) -> int:
         kw: dict[str, list] = {
             "shapeTypes": [],
             "halfExtents": [],
@@ -180,16 +292,41 @@ class CollisionWorld:
         if not obj.primitives:
             raise ValueError(f"object {obj.name!r} has no collision primitives")
         shape = pb.createCollisionShapeArray(physicsClientId=self.client, **kw)
-        # Held objects are dynamic (mass 1, never stepped) so Bullet checks them against the
-        # static table and objects; free objects are static and skip each other for free.
-        mass = 0.0 if obj.attached_to == Attachment.NONE else 1.0
         return pb.createMultiBody(
-            mass,
+            1.0 if held else 0.0,
             shape,
             basePosition=list(obj.pose.position),
             baseOrientation=list(obj.pose.orientation_xyzw),
             physicsClientId=self.client,
         )
+
+    def allow_start_contacts(self, q14: np.ndarray, max_depth: float) -> list[Contact]:
+        """Allow the robot's existing contacts at the start q14 (14,) along the motion (rule 4).
+
+        Every robot-object and robot-table contact at q14 (after the pair rules and the
+        ignore flags, so call ``set_ignore_collision`` first) no deeper than ``max_depth``
+        (m) is recorded: that link pair may stay as deep as at the start, plus
+        ``contact_tolerance``, but no deeper. Returns the contacts that stay collisions
+        (deeper ones, arm-arm, self-collision); [] when q14 is now valid. ``set_objects``
+        clears the record.
+        """
+        self._allowed = {}
+        q14 = np.asarray(q14, dtype=np.float64).reshape(2 * robot.NUM_ARM_JOINTS)
+        allowed: dict[tuple[int, int, int, int], float] = {}
+        for cp in self._raw_contacts(q14):
+            a, b = cp[1], cp[2]
+            robot_robot = a in self._arm_bodies and b in self._arm_bodies
+            if robot_robot or cp[8] < -max_depth:
+                continue
+            key = self._key(cp)
+            allowed[key] = min(allowed.get(key, 0.0), cp[8] - self.contact_tolerance)
+        self._allowed = allowed
+        return self.contacts(q14)
+
+    @property
+    def start_contacts(self) -> int:
+        """Number of link pairs allowed by the last ``allow_start_contacts``."""
+        return len(self._allowed)
 
     # ------------------------------------------------------------------ checking
     def _tcp_matrix(self, arm: str) -> np.ndarray:
@@ -210,27 +347,52 @@ class CollisionWorld:
                 [[float(v)] for v in q14[i * n : (i + 1) * n]],
                 physicsClientId=self.client,
             )
-        for body, (arm, t_rel) in self._held.items():
-            pos, quat = matrix_to_pose(self._tcp_matrix(arm) @ t_rel)
+        for body, t_rel in self._held.items():
+            pos, quat = matrix_to_pose(self._tcp_matrix(self._holders[body][0]) @ t_rel)
             pb.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=self.client)
         self._q = q14.copy()
 
-    def _ignored(self, body_a: int, body_b: int) -> bool:
-        """Pair rule for the ignore-collision flags (see the module docstring)."""
-        if self.table_id in (body_a, body_b):
-            return False
+    @staticmethod
+    def _key(cp: tuple) -> tuple[int, int, int, int]:
+        a, b = (cp[1], cp[3]), (cp[2], cp[4])
+        return (*a, *b) if a <= b else (*b, *a)  # type: ignore[return-value]
+
+    def _flagged(self, body: int) -> bool:
+        """Whether the ignore flag covers ``body``: an arm, or an object one flagged arm holds."""
+        if body in self._arm_of:
+            return self.ignore_collision[self._arm_of[body]]
+        return any(self.ignore_collision[a] for a in self._holders.get(body, ()))
+
+    def _ignored(self, body_a: int, link_a: int, body_b: int, link_b: int) -> bool:
+        """Pair rules 1-3 of the module docstring; True when the contact is no collision."""
         arm_a, arm_b = body_a in self._arm_bodies, body_b in self._arm_bodies
         if arm_a and arm_b:
             # arm-arm and self-collision are never ignored by the flags; check_arm_arm=False
             # is only for the plan-each-arm-alone baseline.
             return not self.check_arm_arm and body_a != body_b
         if arm_a or arm_b:
-            return self.ignore_collision[self._arm_of_body[body_a if arm_a else body_b]]
-        # object-object: at least one is held, and counts as part of its arm.
-        return any(
-            self._arm_of_body[b] is not None and self.ignore_collision[self._arm_of_body[b]]
-            for b in (body_a, body_b)
-        )
+            arm, link, other = (body_a, link_a, body_b) if arm_a else (body_b, link_b, body_a)
+            if self._arm_of[arm] in self._holders.get(other, ()) and link in GRASP_LINKS:
+                return True  # the grasp itself
+            return self.ignore_collision[self._arm_of[arm]]
+        held_a, held_b = body_a in self._holders, body_b in self._holders
+        if not (held_a or held_b):
+            return True  # two scene objects, or an object on the table
+        if self.table_id not in (body_a, body_b) and self._group[body_a] == self._group[body_b]:
+            return True  # two links of one object
+        return (held_a and self._flagged(body_a)) or (held_b and self._flagged(body_b))
+
+    def _raw_contacts(self, q14: np.ndarray) -> list[tuple]:
+        """PyBullet contact points at q14 that pass the pair rules (any depth)."""
+        self.checks += 1
+        if not np.array_equal(q14, self._q):
+            self._set_arms(q14)
+        pb.performCollisionDetection(physicsClientId=self.client)
+        return [
+            cp
+            for cp in pb.getContactPoints(physicsClientId=self.client)
+            if not self._ignored(cp[1], cp[3], cp[2], cp[4])
+        ]
 
     def contacts(self, q14: np.ndarray, first_only: bool = False) -> list[Contact]:
         """Penetrating contacts at q14 (14,) after the pair rules; [] when valid."""
@@ -240,8 +402,13 @@ class CollisionWorld:
             self._set_arms(q14)
         pb.performCollisionDetection(physicsClientId=self.client)
         found = []
+        limit = -self.contact_tolerance
         for cp in pb.getContactPoints(physicsClientId=self.client):
-            if cp[8] >= -self.contact_tolerance or self._ignored(cp[1], cp[2]):
+            if cp[8] >= limit:
+                continue
+            if self._allowed and cp[8] >= self._allowed.get(self._key(cp), 0.0):
+                continue
+            if self._ignored(cp[1], cp[3], cp[2], cp[4]):
                 continue
             found.append(
                 Contact(

@@ -22,6 +22,10 @@ class PlannerConfig:
     sample_period: seconds between trajectory points (plus every segment end).
     gripper_duration: seconds for the fingers to open or close after arrival.
     contact_tolerance: penetration (m) tolerated as touching (sim contacts rest ~1 mm deep).
+    start_contact_depth: deepest penetration (m) of a contact the robot already has at the
+        start with an object or the table that is allowed along the motion, no deeper than
+        at the start (CollisionWorld.allow_start_contacts); deeper ones are
+        START_IN_COLLISION. 0 turns the allowance off.
     """
 
     time_budget: float = 1.0
@@ -35,6 +39,7 @@ class PlannerConfig:
     sample_period: float = 0.02
     gripper_duration: float = 0.5
     contact_tolerance: float = 1e-3
+    start_contact_depth: float = 0.01
 
     def __post_init__(self) -> None:
         errors = []
@@ -84,6 +89,11 @@ class PlannerConfig:
         check(
             finite("contact_tolerance") and 0 <= self.contact_tolerance <= 0.01,
             f"contact_tolerance={self.contact_tolerance!r}: give metres, 0..0.01",
+        )
+        check(
+            finite("start_contact_depth") and 0 <= self.start_contact_depth <= 0.05,
+            f"start_contact_depth={self.start_contact_depth!r}: give metres, 0..0.05 "
+            "(0.01 recommended)",
         )
         if errors:
             raise ValueError("invalid PlannerConfig: " + "; ".join(errors))

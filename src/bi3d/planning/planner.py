@@ -1,8 +1,10 @@
 """BimanualPlanner: one keypose pair -> one collision-free trajectory for both arms and grippers.
 
-Pipeline of ``plan``: validate input -> mirror the scene in the collision world -> check the
-start -> IK per arm (collision-free goal over a few IK solutions) -> straight-line attempt,
-else OMPL RRTConnect in 14-D -> simplify -> re-check every interpolated point ->
+Pipeline of ``plan``: validate input -> mirror the scene in the collision world (holding
+inferred, ignore-collision flags per arm) -> check the start, allowing the robot's existing
+contacts with objects and the table up to ``start_contact_depth`` -> IK per arm
+(collision-free goal over a few IK solutions) -> straight-line attempt, else OMPL
+RRTConnect in 14-D -> simplify -> re-check every interpolated point ->
 time-parameterise -> append the gripper action. As in PerAct/RLBench, the gripper action of
 a keypose runs once the arms have arrived: fingers hold their width while the arms move,
 then open or close at the goal. Every failure comes back as a PlanResult, never raised.
@@ -139,7 +141,13 @@ class BimanualPlanner:
         joint_state_14: (14,) arm joints, left then right (robot.arm_joint_names()).
         finger_state: (4,) finger joints, left f1 f2, right f1 f2 (robot.finger_joint_names()).
         keypose: TCP targets, gripper open flags and ignore-collision flags per arm.
-        objects: the scene's collision objects (held ones with their Attachment).
+        objects: the scene's collision objects (held ones with their Attachment; holding the
+            sim does not report, e.g. friction or two-handed grasps, is inferred from the
+            fingers, see CollisionWorld).
+        The start may touch objects or the table it already touches (up to
+        ``config.start_contact_depth`` deep): the motion may keep or leave those contacts,
+        not deepen them. Only arm-arm and self-collision at the start, or deeper contacts,
+        give START_IN_COLLISION.
         Returns a PlanResult whose trajectory has joint_names = robot.all_joint_names().
         """
         timing = PlanTiming()
@@ -280,7 +288,9 @@ class BimanualPlanner:
         except ValueError as e:
             raise _PlanFailedError(PlanResult(PlanStatusCode.INVALID_INPUT, str(e))) from e
         self.world.set_ignore_collision(*keypose.ignore_collision)
-        if not self.world.is_valid(start):
+        # The robot's resting contacts at the start (a hand on the object it just pushed,
+        # a held object on the table) may persist along the motion but not deepen.
+        if self.world.allow_start_contacts(start, self.config.start_contact_depth):
             raise _PlanFailedError(
                 PlanResult(
                     PlanStatusCode.START_IN_COLLISION,

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import HOME14, OPEN_FINGERS, keypose
+from scipy.spatial.transform import Rotation
 
 from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
@@ -185,7 +186,9 @@ def test_goal_in_collision_names_bodies(planner):
 
 def test_start_in_collision(planner):
     start = HOME14.copy()
-    start[1], start[3] = 1.6, -0.5  # left arm leaning into the table
+    # Left arm leaning ~12 cm into the table: far deeper than start_contact_depth (1 cm),
+    # so the allowance for resting start contacts does not apply.
+    start[1], start[3] = 1.6, -0.5
     r = planner.plan(start, OPEN_FINGERS, keypose((0.5, 0.25, 0.85), (0.5, -0.25, 0.85)), [])
     assert r.status == PlanStatusCode.START_IN_COLLISION
     assert r.colliding_bodies == [("left_arm", "table")] and "table" in r.message
@@ -237,3 +240,56 @@ def test_held_object_attachment_in_plan(planner):
 def test_config_validation_says_how_to_fix(kwargs, hint):
     with pytest.raises(ValueError, match=hint):
         PlannerConfig(**kwargs)
+
+
+# ---------------------------------------------------------------- contact-rich keyposes
+
+
+def test_resting_start_contact_is_allowed_up_to_start_contact_depth(planner):
+    """A hand resting 5 mm deep on the table (after a press) may lift off; with the
+    allowance off (start_contact_depth=0) the same start is START_IN_COLLISION."""
+    start = HOME14.copy()
+    start[1], start[3] = 1.4544, -0.5  # fingers ~5 mm into the table top
+    planner.world.set_objects([], start)
+    depth = -min(c.distance for c in planner.world.contacts(start))
+    assert 0.002 < depth < 0.009
+    kp = keypose((0.5, 0.25, 0.85), (0.5, -0.25, 0.85))
+    r = planner.plan(start, OPEN_FINGERS, kp, [])
+    assert r.ok, r.message
+    strict = BimanualPlanner(PlannerConfig(start_contact_depth=0.0))
+    try:
+        r = strict.plan(start, OPEN_FINGERS, kp, [])
+        assert r.status == PlanStatusCode.START_IN_COLLISION
+        assert r.colliding_bodies == [("left_arm", "table")]
+    finally:
+        strict.close()
+
+
+def test_friction_grasp_not_reported_is_carried(planner):
+    """A stick between the closed left fingers, not reported as attached, is inferred held:
+    lifting it is planned; with the fingers open the same stick blocks the way."""
+    t = planner.ik["left"].kin.tcp_transform(robot.JOINT_HOME)
+    quat = Rotation.from_matrix(t[:3, :3]).as_quat()
+    stick = SceneObjectState(
+        "stick",
+        Pose(t[:3, 3], quat),
+        [Primitive(PrimitiveShape.BOX, (0.03, 0.02, 0.06), Pose.identity())],
+    )
+    kp = keypose((0.45, 0.35, 1.0), (0.5, -0.25, 0.85), gripper_open=(False, True))
+    closed = np.array([0.01, 0.01, 0.04, 0.04])
+    r = planner.plan(HOME14, closed, kp, [stick])
+    assert r.ok, r.message
+    assert planner.world.holders == {"stick": ("left",)}
+    assert_trajectory_valid(planner, r, [stick])
+
+
+def test_ignore_collision_lets_the_hand_touch_the_table(planner):
+    """A grasp low over the table (fingertips 1 cm into it): GOAL_IN_COLLISION unless that
+    arm's ignore flag is set (the flag covers the table, as in PerAct2/RLBench)."""
+    low = (0.5, 0.25, robot.TABLE_TOP_HEIGHT + 0.0)
+    r = planner.plan(HOME14, OPEN_FINGERS, keypose(low, (0.5, -0.25, 0.85)), [])
+    assert r.status == PlanStatusCode.GOAL_IN_COLLISION
+    assert ("left_arm", "table") in r.colliding_bodies
+    kp = keypose(low, (0.5, -0.25, 0.85), ignore_collision=(True, False))
+    r = planner.plan(HOME14, OPEN_FINGERS, kp, [])
+    assert r.ok, r.message
