@@ -188,6 +188,12 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--batch-size", type=int)
     p.add_argument("--lr", type=float)
     p.add_argument("--objective", choices=["ddpm", "flow"])
+    p.add_argument(
+        "--prediction",
+        choices=["epsilon", "sample"],
+        help="network target: noise/velocity (paper) or the clean pose",
+    )
+    p.add_argument("--lr-schedule", choices=["constant", "cosine"])
     p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
     p.add_argument("--language", choices=["minilm", "hash"])
     p.add_argument("--checkpoint-every", type=int)
@@ -217,6 +223,10 @@ def _config_from_args(args: argparse.Namespace) -> PolicyConfig:
         di.update(objective="flow", sampler="flow")
     elif args.objective == "ddpm":
         di.update(objective="ddpm", sampler="ddim" if di["sampler"] == "flow" else di["sampler"])
+    if args.prediction:
+        di["prediction"] = args.prediction
+    if args.lr_schedule:
+        tr["lr_schedule"] = args.lr_schedule
     if args.backbone:
         cfg_dict["vision"]["backbone"] = args.backbone
     if args.language:
