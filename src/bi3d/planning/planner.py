@@ -6,8 +6,9 @@ contacts with objects and the table up to ``start_contact_depth`` -> IK per arm
 (collision-free goal over a few IK solutions) -> straight-line attempt, else OMPL
 RRTConnect in 14-D -> simplify -> re-check every interpolated point ->
 time-parameterise -> append the gripper action. As in PerAct/RLBench, the gripper action of
-a keypose runs once the arms have arrived: fingers hold their width while the arms move,
-then open or close at the goal. Every failure comes back as a PlanResult, never raised.
+a keypose runs once the arms have arrived: each gripper holds its current command while the
+arms move (fully closed when its fingers are closed, e.g. on a held object; else open),
+then opens or closes at the goal. Every failure comes back as a PlanResult, never raised.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from enum import IntEnum
 import numpy as np
 
 from bi3d import robot
-from bi3d.planning.collision_world import CollisionWorld
+from bi3d.planning.collision_world import CLOSED_MARGIN, CollisionWorld
 from bi3d.planning.config import PlannerConfig
 from bi3d.planning.ik import IKFailure, IKSolution, PandaIK
 from bi3d.planning.rrt import (
@@ -449,11 +450,18 @@ class BimanualPlanner:
         fingers: np.ndarray,
         gripper_open: tuple[bool, bool],
     ) -> JointTrajectoryData:
-        """Arms: times (T,), q/qd/qdd (T, 14); fingers (4,) held, then the gripper phase."""
+        """Arms: times (T,), q/qd/qdd (T, 14); fingers (4,) measured, held at the current
+        command while the arms move, then the gripper phase."""
         cfg = self.config
         target = np.repeat(
             [robot.FINGER_OPEN_WIDTH if o else robot.FINGER_CLOSED_WIDTH for o in gripper_open], 2
         )
+        # Hold a closed gripper at the closed width, not at the measured one: on an object
+        # wider than half the open width (a 4 cm cube) the measured width reads as "open" to
+        # a binary gripper (the sim's threshold), which would drop the object mid-motion;
+        # a position-controlled gripper also stops squeezing at its measured width.
+        closed = fingers.reshape(2, 2).min(axis=1) < robot.FINGER_OPEN_WIDTH - CLOSED_MARGIN
+        fingers = np.repeat(np.where(closed, robot.FINGER_CLOSED_WIDTH, robot.FINGER_OPEN_WIDTH), 2)
         f_pos = np.tile(fingers, (len(times), 1))
         f_zero = np.zeros_like(f_pos)
         positions = np.hstack([q, f_pos])

@@ -293,3 +293,16 @@ def test_ignore_collision_lets_the_hand_touch_the_table(planner):
     kp = keypose(low, (0.5, -0.25, 0.85), ignore_collision=(True, False))
     r = planner.plan(HOME14, OPEN_FINGERS, kp, [])
     assert r.ok, r.message
+
+
+def test_closed_gripper_holds_its_command_not_its_measured_width(planner):
+    """Fingers closed on a 4.1 cm cube read 0.0205 m, above half the open width: holding
+    that width would command "open" to a binary gripper and drop the cube mid-motion."""
+    kp = keypose((0.5, 0.25, 0.85), (0.5, -0.25, 0.85), gripper_open=(True, False))
+    r = planner.plan(HOME14, np.array([0.04, 0.04, 0.0205, 0.0205]), kp, [])
+    assert r.ok, r.message
+    f = r.trajectory.positions[:, 14:]
+    assert np.allclose(f[:, :2], robot.FINGER_OPEN_WIDTH)
+    assert np.allclose(f[:, 2:], robot.FINGER_CLOSED_WIDTH)  # closed throughout
+    assert r.trajectory.times[-1] == pytest.approx(r.duration)
+    assert np.allclose(r.trajectory.positions[-1, :14], r.goal_q)
