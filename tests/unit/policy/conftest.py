@@ -15,7 +15,8 @@ from bi3d.policy.config import (
 )
 from bi3d.policy.synthetic import make_samples
 
-torch.set_num_threads(2)
+# One thread: two OpenMP threads stall badly on tiny ops when the 2 cores are shared.
+torch.set_num_threads(1)
 
 TINY_CAMERAS = ("front", "left_shoulder", "right_shoulder")
 

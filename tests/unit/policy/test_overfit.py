@@ -20,7 +20,7 @@ def test_overfits_a_handful_of_demos(tiny_samples):
         tc.batch_size, tc.lr, tc.lr_schedule, tc.augment_prob = 8, 2e-3, "cosine", 0.0
         tc.bound_margin, tc.log_every = 0.02, 50
         policy = Bi3DPolicy(cfg, seed=0)
-        history = train(policy, tiny_samples, iterations=450, progress=False)
+        history = train(policy, tiny_samples, iterations=350, progress=False)
         assert history["loss"][-1] < history["loss"][0] / 10
         preds = policy.predict_batch([obs for obs, _ in tiny_samples])
     finally:
