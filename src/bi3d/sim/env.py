@@ -83,7 +83,7 @@ class BimanualSim:
 
     def expert_keyposes(self) -> list[BimanualKeyposeData]:
         """The scripted expert's keyposes from the current state (call right after reset)."""
-        return self._task().expert_keyposes(self.scene)
+        return self._task().keyposes(self.scene)
 
     def expert_demo(self, task: str, variation: int, seed: int,
                     before_keypose: Callable[[int, BimanualKeyposeData], None] | None = None

@@ -140,7 +140,7 @@ class Expert:
         task = make_task(task_name)
         instruction = task.reset(scene, variation, seed)
         self.task = task  # the episode's task object (its success() reads this scene)
-        keyposes = task.expert_keyposes(scene)
+        keyposes = task.keyposes(scene)
         rec = _Recorder(scene)
         rec.record()  # frame 0: the state the first observation sees
         frames: list[int] = []

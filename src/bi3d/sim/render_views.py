@@ -41,7 +41,7 @@ def render_views(task: str, out: str, variation: int = 0, seed: int = 0,
     try:
         t = make_task(task)
         instruction = t.reset(scene, variation, seed)
-        keyposes = t.expert_keyposes(scene)
+        keyposes = t.keyposes(scene)
         frames = Cameras(scene).render()
     finally:
         scene.close()

@@ -8,9 +8,10 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from bi3d.geometry import pose_to_matrix
 from bi3d.robot import TABLE_TOP_HEIGHT
 from bi3d.sim.scene import BimanualScene
-from bi3d.types import BimanualKeyposeData, Pose, SceneObjectState
+from bi3d.types import BimanualKeyposeData, Pose, PrimitiveShape, SceneObjectState
 
 TABLE_Z = TABLE_TOP_HEIGHT
 COLOURS: dict[str, tuple[float, float, float, float]] = {
@@ -43,6 +44,53 @@ def side_grasp(position, approach, finger_axis) -> Pose:
 def offset(pose: Pose, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> Pose:
     """The same orientation, shifted in the world frame."""
     return Pose(pose.position + np.array([dx, dy, dz]), pose.orientation_xyzw.copy())
+
+
+CONTACT_MARGIN = 0.08  # m: a TCP target this close to an object: the final approach or contact
+
+
+def distance_to_objects(point: np.ndarray, objects: list[SceneObjectState]) -> float:
+    """Distance (m) from a world point to the nearest primitive surface (0 inside)."""
+    best = np.inf
+    for obj in objects:
+        body = pose_to_matrix(obj.pose.position, obj.pose.orientation_xyzw)
+        for prim in obj.primitives:
+            t = body @ pose_to_matrix(prim.pose.position, prim.pose.orientation_xyzw)
+            local = t[:3, :3].T @ (point - t[:3, 3])
+            d = prim.dimensions
+            if prim.shape == PrimitiveShape.BOX:
+                dist = float(np.linalg.norm(np.maximum(np.abs(local) - np.asarray(d) / 2, 0.0)))
+            elif prim.shape == PrimitiveShape.SPHERE:
+                dist = max(float(np.linalg.norm(local)) - d[0], 0.0)
+            else:  # CYLINDER (height, radius) along its z
+                radial = max(float(np.linalg.norm(local[:2])) - d[1], 0.0)
+                dist = float(np.hypot(radial, max(abs(local[2]) - d[0] / 2, 0.0)))
+            best = min(best, dist)
+    return float(best)
+
+
+def label_contact_keyposes(keyposes: list[BimanualKeyposeData], start_open: tuple[bool, bool],
+                           objects: list[SceneObjectState],
+                           margin: float = CONTACT_MARGIN) -> list[BimanualKeyposeData]:
+    """Set PerAct2's per-arm ignore-collision flag on motions that touch objects on purpose.
+
+    An arm's motion to keypose k ignores collisions (with objects and the table, as the
+    planner reads it) when the arm holds something during it (gripper closed before or at
+    k) or when its start or target lies within ``margin`` of an object: grasps, pushes,
+    presses, placements and the retreats right after them. Objects are taken where they
+    are at reset.
+    """
+    prev_open = list(start_open)
+    prev_near = [False, False]
+    for kp in keyposes:
+        flags = list(kp.ignore_collision)
+        for a in range(2):
+            near = distance_to_objects(kp.poses[a].position, objects) < margin
+            holding = (not prev_open[a]) or (not kp.gripper_open[a])
+            flags[a] = flags[a] or holding or near or prev_near[a]
+            prev_open[a], prev_near[a] = kp.gripper_open[a], near
+        kp.ignore_collision = (flags[0], flags[1])
+    return keyposes
 
 
 class KeyposeBuilder:
@@ -121,6 +169,12 @@ class Task(ABC):
     @abstractmethod
     def expert_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
         """Both arms' keyposes that solve the episode from the state after ``reset``."""
+
+    def keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
+        """The expert keyposes with ignore-collision flags on contact motions: what
+        demos record and the closed-loop expert sends to the planner."""
+        return label_contact_keyposes(self.expert_keyposes(scene), scene.gripper_open,
+                                      scene.scene_objects())
 
     def jitter(self, scale: float) -> float:
         """A uniform offset in [-scale, scale] from the episode's generator."""
