@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 
+import torch
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from bi3d.policy.interface import CheckpointError, Policy
@@ -19,7 +20,7 @@ from bi3d.policy.observation_check import observation_problems
 from bi3d_msgs.msg import BimanualKeypose, Observation, PolicyStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
-from bi3d_ros.params import declare_value
+from bi3d_ros.params import declare_int, declare_value
 from bi3d_ros.runner import run_node
 
 
@@ -28,6 +29,9 @@ class PolicyNode(LifecycleNode):
         super().__init__("policy", namespace=topics.NAMESPACE)
         declare_value(self, "checkpoint", "", "path of the policy checkpoint (.pt)")
         declare_value(self, "device", "cpu", "torch device, e.g. cpu or cuda:0")
+        # One thread: with two on a loaded 2-core machine OpenMP spin-waits made a
+        # denoising step ~90x slower (docs/results/policy.md).
+        declare_int(self, "threads", 1, "torch CPU threads", 1, 64, read_only=True)
         autostart = declare_value(self, "autostart", True,
                                   "configure and activate at start", read_only=True)
         self._policy: Policy | None = None
@@ -45,6 +49,7 @@ class PolicyNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         path = self.get_parameter("checkpoint").value
         device = self.get_parameter("device").value
+        torch.set_num_threads(self.get_parameter("threads").value)
         if not path:
             self._report(PolicyStatus.STATE_ERROR, PolicyStatus.MISSING_CHECKPOINT,
                          "parameter 'checkpoint' is empty: give the path of a policy checkpoint")
