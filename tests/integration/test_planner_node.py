@@ -16,8 +16,8 @@ from bi3d.types import BimanualKeyposeData, JointStateData, Pose
 from bi3d_msgs.msg import BimanualKeypose, PlanStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
+from bi3d_ros.launch import NodeProcess, wait_until
 
-from .nodes import NodeProcess, wait_until
 from .probe import TopicProbe
 
 HOME14 = np.concatenate([robot.JOINT_HOME, robot.JOINT_HOME])

@@ -18,8 +18,8 @@ from bi3d.policy.synthetic import make_samples
 from bi3d_msgs.msg import BimanualKeypose, Observation, PolicyStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
+from bi3d_ros.launch import NodeProcess, wait_until
 
-from .nodes import NodeProcess, wait_until
 from .probe import TopicProbe
 
 CAMERAS = ("front", "left_shoulder", "right_shoulder")

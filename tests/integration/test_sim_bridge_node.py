@@ -19,8 +19,8 @@ from bi3d_msgs.msg import EpisodeStatus, Observation
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
+from bi3d_ros.launch import NodeProcess, wait_until
 
-from .nodes import NodeProcess, wait_until
 from .probe import TopicProbe
 
 TASK, VARIATION, SEED = "lift_ball", 0, 3

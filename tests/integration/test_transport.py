@@ -13,8 +13,7 @@ from bi3d_msgs.msg import BimanualKeypose, Observation
 from bi3d_ros.bag import bag_metadata, read_bag
 from bi3d_ros.conversions import keypose_to_msg, observation_to_msg
 from bi3d_ros.dds import fastdds_profile_path
-
-from .nodes import NodeProcess, process_environment, wait_until
+from bi3d_ros.launch import NodeProcess, process_environment, wait_until
 
 DDS_VARS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE",
             "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION")

@@ -1,4 +1,8 @@
-"""Start real bi3d node processes through scripts/run_node.sh, as a user would."""
+"""Start bi3d nodes as processes through scripts/run_node.sh, as a user would.
+
+A small stand-in for ros2 launch (not in the PyPI wheels), used by the integration tests
+and the stack benchmark.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[2]  # the repository (editable install)
 RUN_NODE = ROOT / "scripts" / "run_node.sh"
 
 

@@ -1,0 +1,60 @@
+"""``bi3d_offline_eval``: replay recorded observations to a policy, score its keyposes.
+
+Every (observation k, recorded keypose k) pair of the bags is given to the policy; each
+predicted keypose is scored against the recorded one: position error, success within
+``--threshold`` (default 5 cm), rotation error, gripper accuracy, per task and overall.
+Writes offline.md / offline.json into ``--out``.
+
+    bi3d_offline_eval --checkpoint checkpoints/bi3d_cpu.pt --bags data/demos/heldout --out r
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from bi3d.eval.offline import markdown_scores, score_keypose, summarize_scores
+from bi3d.policy.loading import load_policy
+from bi3d_ros.demo_bags import find_bags, read_episode_samples
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", required=True, type=Path)
+    parser.add_argument("--bags", nargs="+", required=True, type=Path)
+    parser.add_argument("--threshold", type=float, default=0.05, help="metres")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    policy = load_policy(args.checkpoint, args.device)
+    arms = tuple(getattr(policy.cfg, "arm_indices", (0, 1)))
+    scores = []
+    bags = find_bags(args.bags)
+    for bag in tqdm(bags, desc="bags", unit="bag"):
+        policy.reset()
+        for obs, recorded in read_episode_samples(bag):
+            scores.append(score_keypose(obs.task, policy.predict(obs), recorded, arms))
+    summary = summarize_scores(scores, args.threshold)
+    command = "bi3d_offline_eval " + shlex.join(argv if argv is not None else sys.argv[1:])
+    args.out.mkdir(parents=True, exist_ok=True)
+    title = f"offline keypose accuracy, {args.checkpoint.name} on {len(bags)} bags"
+    text = markdown_scores(summary, title) + f"\nProduced by:\n\n```bash\n{command}\n```\n"
+    (args.out / "offline.md").write_text(text)
+    (args.out / "offline.json").write_text(json.dumps(
+        {"command": command, "checkpoint": str(args.checkpoint), "summary": summary}, indent=2))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
