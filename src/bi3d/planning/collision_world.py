@@ -24,9 +24,11 @@ pass (``performCollisionDetection``), then filter the contact list by the pair r
      grasps the sim does not report);
    - a closed gripper with any grasp link within ``HOLD_DISTANCE`` of an object another
      hand holds holds it too (two-handed objects: tray, ball, a hand-over);
-   - of a multi-link object reported held (the sim marks every link of the body), only
-     the links within ``HOLD_DISTANCE`` of a holder's grasp links are held (the drawer,
-     not the cabinet it slides in); when none is that close, every reported link is.
+   - of a multi-link object reported held (the sim marks every link of the body with one
+     holder), only the links within ``HOLD_DISTANCE`` of the grasp links of the reported
+     holder or of a closed hand are held, each by the hands touching it (the drawer, not
+     the cabinet it slides in; each end of a rope by its own hand); when no link is that
+     close, every reported link is held by the reported holder.
 4. Start contacts (``allow_start_contacts``): contacts of the robot with objects or the
    table that exist at the start configuration, up to a depth, are allowed along the
    motion as long as that link pair gets no deeper than at the start (plus
@@ -237,14 +239,20 @@ class CollisionWorld:
         """Holders per held object body at the current arms and fingers (rule 3)."""
         closed = {arm: self._closed(arm) for arm in robot.ARMS}
         holders: dict[int, list[str]] = {}
-        # Multi-link bodies reported held: keep the links a holder's hand is touching.
+        # Multi-link bodies reported held: keep the links a hand is touching (the reported
+        # holder's, or a closed one's: each hand on its end of a rope), each with its hands.
         by_group: dict[str, list[int]] = {}
         for body in reported:
             by_group.setdefault(self._group[body], []).append(body)
         for bodies in by_group.values():
-            touched = [b for b in bodies if any(self._near(reported[b], b, GRASP_LINKS))]
-            for b in touched if len(bodies) > 1 and touched else bodies:
-                holders[b] = [reported[b]]
+            touching: dict[int, list[str]] = {}
+            for b in bodies if len(bodies) > 1 else ():
+                first = reported[b]
+                arms = (first, *(a for a in robot.ARMS if a != first and closed[a]))
+                hs = [a for a in arms if any(self._near(a, b, GRASP_LINKS))]
+                if hs:
+                    touching[b] = hs
+            holders.update(touching or {b: [reported[b]] for b in bodies})
         # Friction grasps the sim does not report: a closed gripper with both fingers on it.
         for body in self._objects.values():
             if body in holders or self._group[body] in by_group:

@@ -201,6 +201,28 @@ def test_rule1_only_touched_links_of_a_reported_body_are_held(world):
     assert ("cabinet", "left_arm") in world.collisions(lowered)
 
 
+def test_rule3_each_end_of_a_reported_body_is_held_by_its_hand(world):
+    # A rope reported held by the left (the sim reports one holder for the whole body):
+    # its end in the closed right hand is held by the right, the middle by nobody.
+    seg = (0.03, 0.076, 0.03)
+    objs = [
+        tcp_box("left", "rope", seg, Attachment.LEFT),
+        box("rope/seg1", (0.45, 0.0, 0.9), attached=Attachment.LEFT),
+        tcp_box("right", "rope/seg2", seg, Attachment.LEFT),
+    ]
+    world.set_fingers(np.array([0.04, 0.04, 0.035, 0.035]))
+    try:
+        world.set_objects(objs, HOME14)
+        assert world.holders == {"rope": ("left",), "rope/seg2": ("right",)}
+        assert world.is_valid(q14(None, {0: 0.1}))  # the right end moves with the right hand
+        world.set_fingers(OPEN_FINGERS)  # right hand open: its end stays behind
+        world.set_objects(objs, HOME14)
+        assert world.holders == {"rope": ("left",)}
+        assert ("right_arm", "rope/seg2") in world.collisions(q14(None, {0: 0.1}))
+    finally:
+        world.set_fingers(OPEN_FINGERS)
+
+
 def test_rule2_ignore_flag_covers_objects_and_table_per_arm(world):
     tcp = in_hand("left")
     lean = q14({1: 1.6, 3: -0.5})  # left hand deep in the table
