@@ -164,7 +164,7 @@ def camera_info_to_msg(intrinsics: np.ndarray, width: int, height: int, stamp: f
 
 
 def intrinsics_from_msg(msg: CameraInfo, what: str = "camera_info") -> np.ndarray:
-    k = np.asarray(msg.k, dtype=np.float64).reshape(3, 3)
+    k = np.array(msg.k, dtype=np.float64).reshape(3, 3)  # a copy: bag buffers are read-only
     if not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
         raise MessageError(f"{what}: intrinsics must be finite with positive focal lengths")
     return k
@@ -212,7 +212,7 @@ def joint_state_to_msg(state: JointStateData, stamp: float) -> JointState:
 
 def joint_state_from_msg(msg: JointState, what: str = "joint_state") -> JointStateData:
     names = list(msg.name)
-    positions = np.asarray(msg.position, dtype=np.float64)
+    positions = np.array(msg.position, dtype=np.float64)
     if len(names) != len(positions):
         raise MessageError(f"{what}: {len(names)} names but {len(positions)} positions")
     if len(set(names)) != len(names):
@@ -221,7 +221,7 @@ def joint_state_from_msg(msg: JointState, what: str = "joint_state") -> JointSta
         raise MessageError(f"{what}: positions contain NaN or inf")
     velocities = None
     if len(msg.velocity):
-        velocities = np.asarray(msg.velocity, dtype=np.float64)
+        velocities = np.array(msg.velocity, dtype=np.float64)
         if len(velocities) != len(names):
             raise MessageError(f"{what}: {len(names)} names but {len(velocities)} velocities")
     return JointStateData(names=names, positions=positions, velocities=velocities)

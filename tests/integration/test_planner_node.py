@@ -54,13 +54,10 @@ def test_keypose_gives_a_collision_free_trajectory_and_bad_input_an_error(planne
     probe.wait_for_subscribers(topics.KEYPOSE)
     probe.wait_for_subscribers(topics.JOINT_STATES)
 
-    # Sensor QoS is best effort: repeat the joint state until the planner has it.
-    def planner_has_joint_state() -> bool:
-        joint_pub.publish(conv.joint_state_to_msg(JointStateData(names, positions), 0.0))
-        return "planner ready" in node.log()
-    wait_until(planner_has_joint_state, 30, "the planner to start")
-    for _ in range(5):
-        joint_pub.publish(conv.joint_state_to_msg(JointStateData(names, positions), 0.0))
+    # Sensor QoS is best effort: keep publishing the joint state, as a robot driver would.
+    state_msg = conv.joint_state_to_msg(JointStateData(names, positions), 0.0)
+    probe.node.create_timer(0.05, lambda: joint_pub.publish(state_msg))
+    wait_until(lambda: "planner ready" in node.log(), 30, "the planner to start")
 
     # 1. Invalid input: NaN position -> INVALID_INPUT, no trajectory.
     bad = conv.keypose_to_msg(_reachable_keypose(step=0))
