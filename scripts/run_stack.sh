@@ -54,7 +54,7 @@ start planner
 start policy -p checkpoint:="$CHECKPOINT"
 
 # shellcheck disable=SC2086  # TASKS is a list of names
-bi3d_evaluate --tasks $TASKS --episodes "$EPISODES" --out "$OUT/eval" \
+bi3d_evaluate --tasks $TASKS --episodes "$EPISODES" --out "$OUT/eval" --require-recorder \
   --title "closed loop, $(basename "$CHECKPOINT")"
 stop_all
 bi3d_bag_info "$OUT"/bags/* | grep -E "^(bag|messages|metadata)"

@@ -54,8 +54,19 @@ class StackClient(Node):
         with self._lock:
             self._plan_times[msg.episode_id][msg.step] = msg.planning_time
 
-    def wait_for_stack(self, timeout: float) -> None:
-        """Until the sim serves resets, the policy is READY and a planner listens."""
+    def _recorder_ready(self) -> bool:
+        """A node named ``recorder`` subscribes to every topic an episode uses."""
+        names = (topics.OBSERVATION, topics.KEYPOSE, topics.JOINT_TRAJECTORY,
+                 topics.PLAN_STATUS, topics.POLICY_STATUS, topics.EPISODE_STATUS)
+        return all(
+            any(info.node_name == "recorder"
+                for info in self.get_subscriptions_info_by_topic(self.resolve_topic_name(n)))
+            for n in names)
+
+    def wait_for_stack(self, timeout: float, require_recorder: bool = False) -> None:
+        """Until the sim serves resets, the policy is READY, a planner listens and (with
+        ``require_recorder``) the recorder subscribes to every episode topic, so the
+        first messages of the first episode are not lost to discovery."""
         deadline = time.monotonic() + timeout
         if not self._reset.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"no reset_episode service after {timeout} s: is the sim "
@@ -64,14 +75,17 @@ class StackClient(Node):
             with self._lock:
                 policy = self._policy_state
             planner_up = self.count_publishers(topics.JOINT_TRAJECTORY) > 0
-            if planner_up and policy is not None and policy.state == PolicyStatus.STATE_READY:
+            recorder_up = not require_recorder or self._recorder_ready()
+            if (planner_up and recorder_up and policy is not None
+                    and policy.state == PolicyStatus.STATE_READY):
                 return
             if policy is not None and policy.state == PolicyStatus.STATE_ERROR:
                 raise RuntimeError(f"the policy server reports an error: {policy.error_msg}")
             time.sleep(0.1)
         raise TimeoutError(f"stack not ready after {timeout} s: policy status "
                            f"{None if policy is None else policy.error_msg!r}, "
-                           f"planner {'up' if planner_up else 'not found'}")
+                           f"planner {'up' if planner_up else 'not found'}, "
+                           f"recorder {'up' if recorder_up else 'not subscribed'}")
 
     def _final(self, episode_id: str) -> EpisodeStatus | None:
         with self._lock:

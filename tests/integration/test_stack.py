@@ -32,7 +32,7 @@ def checkpoint(tmp_path_factory):
 def test_one_episode_through_the_stack_is_recorded_and_replays(tmp_path, checkpoint):
     stack = Stack(tmp_path, checkpoint, step_limit=2)
     try:
-        stack.client.wait_for_stack(timeout=90)
+        stack.client.wait_for_stack(timeout=90, require_recorder=True)
         result = stack.client.run_episode(TASK, 0, 100_000, timeout=300)
     finally:
         codes = stack.stop()
@@ -73,7 +73,7 @@ def test_one_episode_through_the_stack_is_recorded_and_replays(tmp_path, checkpo
 def test_killing_the_policy_mid_episode_ends_it_with_an_error(tmp_path, checkpoint):
     stack = Stack(tmp_path, checkpoint, step_limit=25, step_timeout=5.0)
     try:
-        stack.client.wait_for_stack(timeout=90)
+        stack.client.wait_for_stack(timeout=90, require_recorder=True)
         # Kill the policy server as soon as the first plan has gone out.
         stack.nodes["policy"].process.send_signal(signal.SIGSTOP)
         stack.nodes["policy"].process.kill()

@@ -37,6 +37,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
     parser.add_argument("--out", type=Path, required=True, help="report directory")
     parser.add_argument("--title", default="closed-loop evaluation")
+    parser.add_argument("--require-recorder", action="store_true",
+                        help="wait until the recorder subscribes before the first episode")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
@@ -59,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     spinner.start()
     results = []
     try:
-        client.wait_for_stack(timeout=60.0)
+        client.wait_for_stack(timeout=120.0, require_recorder=args.require_recorder)
         jobs = [(t, i) for t in args.tasks for i in range(args.episodes)]
         for task, i in tqdm(jobs, desc="episodes", unit="ep"):
             result = client.run_episode(task, args.variation, args.seed_start + i, args.timeout)
