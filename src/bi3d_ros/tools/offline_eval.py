@@ -18,6 +18,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from bi3d.eval.keypose_views import save_prediction_views
 from bi3d.eval.offline import markdown_scores, score_keypose, summarize_scores
 from bi3d.policy.loading import load_policy
 from bi3d_ros.demo_bags import find_bags, read_episode_samples
@@ -31,7 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threshold", type=float, default=0.05, help="metres")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--pictures", type=int, default=4,
+                        help="save camera views with predicted keyposes for this many bags")
     args = parser.parse_args(argv)
     import torch
 
@@ -40,13 +43,20 @@ def main(argv: list[str] | None = None) -> int:
     arms = tuple(getattr(policy.cfg, "arm_indices", (0, 1)))
     scores = []
     bags = find_bags(args.bags)
-    for bag in tqdm(bags, desc="bags", unit="bag"):
+    args.out.mkdir(parents=True, exist_ok=True)
+    pictured: set[str] = set()
+    for i, bag in enumerate(tqdm(bags, desc="bags", unit="bag")):
         policy.reset()
         for obs, recorded in read_episode_samples(bag):
-            scores.append(score_keypose(obs.task, policy.predict(obs), recorded, arms))
+            predicted = policy.predict(obs)
+            scores.append(score_keypose(obs.task, predicted, recorded, arms))
+            # One picture per task (at step 1, where the hands reach the object) up to N.
+            if obs.step == 1 and obs.task not in pictured and len(pictured) < args.pictures:
+                pictured.add(obs.task)
+                save_prediction_views(obs, predicted, recorded,
+                                      args.out / f"prediction_{obs.task}_{i}.png")
     summary = summarize_scores(scores, args.threshold)
     command = "bi3d_offline_eval " + shlex.join(argv if argv is not None else sys.argv[1:])
-    args.out.mkdir(parents=True, exist_ok=True)
     title = f"offline keypose accuracy, {args.checkpoint.name} on {len(bags)} bags"
     text = markdown_scores(summary, title) + f"\nProduced by:\n\n```bash\n{command}\n```\n"
     (args.out / "offline.md").write_text(text)
