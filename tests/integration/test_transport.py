@@ -5,6 +5,7 @@ writes them to an MCAP bag and every field arrives intact."""
 from __future__ import annotations
 
 import os
+import signal
 
 from rclpy.serialization import deserialize_message
 
@@ -60,3 +61,22 @@ def test_messages_cross_processes_intact_on_loopback(tmp_path):
         assert obs == observation_to_msg(sample_observation(SEED, obs.step, 256))
     for kp in keyposes:
         assert kp == keypose_to_msg(sample_keypose(SEED, kp.step))
+
+
+def test_recorder_finalises_its_bag_on_sigterm(tmp_path):
+    bag = tmp_path / "sigterm_bag"
+    recorder = NodeProcess("recorder", ["-p", f"bag_path:={bag}",
+                                        "-p", "topics:=[observation, keypose]"],
+                           tmp_path / "recorder.log")
+    publisher = None
+    try:
+        wait_until(lambda: "recording 2 topics" in recorder.log(), 30, "the recorder to start")
+        publisher = NodeProcess("sample_publisher", ["-p", "count:=2", "-p", "image_size:=32"],
+                                tmp_path / "publisher.log")
+        assert publisher.wait(timeout=60) == 0, publisher.log()
+    finally:
+        if publisher is not None:
+            publisher.stop()
+        assert recorder.stop(signal.SIGTERM) == 0, recorder.log()
+    steps = sorted(m.message.step for m in read_bag(bag, ["/bi3d/keypose"]))
+    assert steps == [0, 1]
