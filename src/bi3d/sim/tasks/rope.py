@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 import pybullet as pb
+from scipy.spatial.transform import Rotation
 
+from bi3d import robot
 from bi3d.sim.bodies import BodySpec, Link, Prim, link_pose
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks.base import COLOURS, TABLE_Z, KeyposeBuilder, Task, offset, top_down
@@ -22,6 +24,57 @@ SEG_W, SEG_H = 0.02, 0.03
 def _yaw(pose: Pose) -> float:
     x, y, z, w = pose.orientation_xyzw
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def _wrap(angle: float) -> float:
+    """Angle wrapped into [-pi, pi)."""
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+
+
+def _grasp_yaws(arm: int, grasp_xy: np.ndarray, pulled_xy: np.ndarray, seg_yaw: float,
+                turn: float) -> tuple[float, float]:
+    """Top-down yaws (grasp, pulled) of one hand taking a segment and turning it by ``turn``.
+
+    Fingers close across the segment, and the gripper is symmetric, so the grasp yaw is
+    seg_yaw + pi/2 up to pi; pick the one that keeps joint 7 inside its limits at both
+    poses. Near top-down, q7 ~ q7_home - (yaw - q1) with the yaw as reached from home
+    (within +-pi) and q1 the base's bearing to the hand.
+    """
+    base = np.asarray(robot.ARM_BASE_POSITIONS[robot.ARMS[arm]][:2])
+    q7_home = float(robot.JOINT_HOME[6])
+
+    def margin(yaw: float, xy: np.ndarray) -> float:
+        q1 = float(np.arctan2(*(xy - base)[::-1]))
+        q7 = q7_home - (yaw - q1)
+        return min(q7 - robot.JOINT_LOWER[6], robot.JOINT_UPPER[6] - q7)
+
+    best = None
+    for k in (0, 1):
+        g = _wrap(seg_yaw + np.pi / 2 + k * np.pi)
+        m = min(margin(g, grasp_xy), margin(g + turn, pulled_xy))
+        if best is None or m > best[0]:
+            best = (m, g)
+    g = best[1]  # type: ignore[index]
+    return g, g + turn
+
+
+FAR_REACH = 0.74  # m from the arm's base (xy) beyond which top-down grasps leave reach
+LEAN = np.radians(20)
+
+
+def _lean_back(arm: int, pose: Pose) -> Pose:
+    """Tilt a far top-down grasp about its finger axis so the wrist comes back towards the
+    base (a few cm of reach); pitching about the finger axis keeps both fingertips level."""
+    base = np.asarray(robot.ARM_BASE_POSITIONS[robot.ARMS[arm]][:2])
+    to_base = base - pose.position[:2]
+    if np.linalg.norm(to_base) < FAR_REACH:
+        return pose
+    rot = Rotation.from_quat(pose.orientation_xyzw)
+    m = rot.as_matrix()
+    # Rotating about hand y by +a moves the wrist (at -z) along -x*sin(a): lean towards base.
+    sign = 1.0 if m[:2, 0] @ to_base < 0 else -1.0
+    lean = rot * Rotation.from_euler("y", sign * LEAN)
+    return Pose(pose.position.copy(), lean.as_quat())
 
 
 class StraightenRope(Task):
@@ -83,15 +136,22 @@ class StraightenRope(Task):
         body = scene.bodies["rope"]
         ends = [link_pose(scene.client, body, "seg0"),
                 link_pose(scene.client, body, f"seg{SEGMENTS - 1}")]
-        if ends[0].position[1] < ends[1].position[1]:
+        swapped = ends[0].position[1] < ends[1].position[1]
+        if swapped:
             ends.reverse()  # the left hand takes the end with the larger y
+        # Straight from the left hand to the right one, every segment has yaw 0 (seg0 on
+        # the left) or pi; each held end turns by the shortest rotation to get there.
+        target_yaw = np.pi if swapped else 0.0
         z = TABLE_Z + SEG_H - 0.008
-        # Fingers close across the segment; the gripper is symmetric, so yaw is mod pi.
-        grasp = [top_down((*e.position[:2], z), (_yaw(e) + np.pi / 2) % np.pi) for e in ends]
         mid = (ends[0].position[:2] + ends[1].position[:2]) / 2
         half = self.span / 2 - 0.003
-        pulled = [top_down((mid[0], mid[1] + half, z + 0.03), np.pi / 2),
-                  top_down((mid[0], mid[1] - half, z + 0.03), np.pi / 2)]
+        pulled_xy = [(mid[0], mid[1] + half), (mid[0], mid[1] - half)]
+        grasp, pulled = [], []
+        for a, e in enumerate(ends):
+            turn = float(_wrap(target_yaw - _yaw(e)))
+            g, p = _grasp_yaws(a, e.position[:2], np.asarray(pulled_xy[a]), _yaw(e), turn)
+            grasp.append(_lean_back(a, top_down((*e.position[:2], z), g)))
+            pulled.append(top_down((*pulled_xy[a], z + 0.03), p))
         kb = KeyposeBuilder(scene)
         kb.add(offset(grasp[0], dz=0.1), offset(grasp[1], dz=0.1))
         kb.add(grasp[0], grasp[1], False, False)
