@@ -54,19 +54,27 @@ class StackClient(Node):
         with self._lock:
             self._plan_times[msg.episode_id][msg.step] = msg.planning_time
 
-    def _recorder_ready(self) -> bool:
-        """A node named ``recorder`` subscribes to every topic an episode uses."""
-        names = (topics.OBSERVATION, topics.KEYPOSE, topics.JOINT_TRAJECTORY,
+    # (node, topic) subscriptions an episode needs; the recorder's are optional.
+    _WIRING = (("policy", topics.OBSERVATION), ("planner", topics.KEYPOSE),
+               ("planner", topics.OBSERVATION), ("sim_bridge", topics.JOINT_TRAJECTORY))
+    _RECORDED = (topics.OBSERVATION, topics.KEYPOSE, topics.JOINT_TRAJECTORY,
                  topics.PLAN_STATUS, topics.POLICY_STATUS, topics.EPISODE_STATUS)
-        return all(
-            any(info.node_name == "recorder"
-                for info in self.get_subscriptions_info_by_topic(self.resolve_topic_name(n)))
-            for n in names)
+
+    def _subscribed(self, node: str, topic: str) -> bool:
+        infos = self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic))
+        return any(info.node_name == node for info in infos)
+
+    def _missing_wiring(self, require_recorder: bool) -> list[str]:
+        """The subscriptions of the stack this client cannot see yet."""
+        pairs = list(self._WIRING)
+        if require_recorder:
+            pairs += [("recorder", t) for t in self._RECORDED]
+        return [f"{n}<-{t}" for n, t in pairs if not self._subscribed(n, t)]
 
     def wait_for_stack(self, timeout: float, require_recorder: bool = False) -> None:
-        """Until the sim serves resets, the policy is READY, a planner listens and (with
-        ``require_recorder``) the recorder subscribes to every episode topic, so the
-        first messages of the first episode are not lost to discovery."""
+        """Until the sim serves resets, the policy is READY, the nodes subscribe to each
+        other's topics and (with ``require_recorder``) the recorder to every episode
+        topic, so the first messages of the first episode are not lost to discovery."""
         deadline = time.monotonic() + timeout
         if not self._reset.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"no reset_episode service after {timeout} s: is the sim "
@@ -74,18 +82,15 @@ class StackClient(Node):
         while time.monotonic() < deadline:
             with self._lock:
                 policy = self._policy_state
-            planner_up = self.count_publishers(topics.JOINT_TRAJECTORY) > 0
-            recorder_up = not require_recorder or self._recorder_ready()
-            if (planner_up and recorder_up and policy is not None
-                    and policy.state == PolicyStatus.STATE_READY):
+            missing = self._missing_wiring(require_recorder)
+            if not missing and policy is not None and policy.state == PolicyStatus.STATE_READY:
                 return
             if policy is not None and policy.state == PolicyStatus.STATE_ERROR:
                 raise RuntimeError(f"the policy server reports an error: {policy.error_msg}")
             time.sleep(0.1)
         raise TimeoutError(f"stack not ready after {timeout} s: policy status "
                            f"{None if policy is None else policy.error_msg!r}, "
-                           f"planner {'up' if planner_up else 'not found'}, "
-                           f"recorder {'up' if recorder_up else 'not subscribed'}")
+                           f"subscriptions not seen: {missing}")
 
     def _final(self, episode_id: str) -> EpisodeStatus | None:
         with self._lock:

@@ -11,11 +11,14 @@ from rclpy.qos import (
 )
 
 # Observations drive one policy step each: none may be lost, but only the latest matter.
+# Transient local: the sim publishes one observation per step, so a policy or planner
+# whose subscription matched a moment late (discovery takes up to ~3 s here), or that
+# restarted mid-episode, still gets the observation the episode is waiting on.
 OBSERVATION = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=2,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 # Camera images and joint states are for viewers and recording: latest wins.
 SENSOR = qos_profile_sensor_data
