@@ -19,7 +19,8 @@ if [[ -d "$BI3D_VENV/share/bi3d_msgs" && ":${AMENT_PREFIX_PATH:-}:" != *":$BI3D_
 fi
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-if [[ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" && -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]]; then
+if [[ "$ROS_AUTOMATIC_DISCOVERY_RANGE" == "LOCALHOST" && -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" \
+      && -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]]; then
   export FASTRTPS_DEFAULT_PROFILES_FILE="$BI3D_ROOT/src/bi3d_ros/resources/fastdds_localhost.xml"
 fi
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"

@@ -35,15 +35,26 @@ fi
 IMAGE_SIZE="$(python -m bi3d.policy.checkpoint_info --image-size "$CHECKPOINT")"
 
 pids=()
-stop_all() {
+stop_all() {  # SIGINT to each node's process group (ros2 run does not forward it), then
+  # SIGTERM and SIGKILL for a node still up after 20 s; every bag is finalised on SIGINT.
   trap - EXIT INT TERM
-  for pid in "${pids[@]}"; do kill -INT "$pid" 2>/dev/null || true; done
+  local pid
+  for pid in "${pids[@]}"; do kill -INT -- "-$pid" 2>/dev/null || true; done
+  for _ in $(seq 200); do
+    local alive=0
+    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [[ $alive == 0 ]] && break
+    sleep 0.1
+  done
+  for pid in "${pids[@]}"; do kill -TERM -- "-$pid" 2>/dev/null || true; done
+  sleep 0.5
+  for pid in "${pids[@]}"; do kill -KILL -- "-$pid" 2>/dev/null || true; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
 }
 trap stop_all EXIT INT TERM
-start() {  # start NAME [ros args]: one node in the background, its log in $OUT
+start() {  # start NAME [ros args]: one node in its own process group, log in $OUT
   local name="$1"; shift
-  "$ROOT/scripts/run_node.sh" "$name" --ros-args "$@" >"$OUT/$name.log" 2>&1 &
+  setsid "$ROOT/scripts/run_node.sh" "$name" --ros-args "$@" >"$OUT/$name.log" 2>&1 &
   pids+=($!)
 }
 
@@ -57,5 +68,5 @@ start policy -p checkpoint:="$CHECKPOINT"
 bi3d_evaluate --tasks $TASKS --episodes "$EPISODES" --out "$OUT/eval" --require-recorder \
   --title "closed loop, $(basename "$CHECKPOINT")"
 stop_all
-bi3d_bag_info "$OUT"/bags/* | grep -E "^(bag|messages|metadata)"
+bi3d_bag_info "$OUT"/bags/* | grep -E "^(bag|messages|metadata)" || true
 echo "[run_stack] success table: $OUT/eval/results.md, bags: $OUT/bags"

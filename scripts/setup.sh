@@ -20,9 +20,15 @@ mark_done() { mkdir -p "$STAMPS"; echo "$2" > "$STAMPS/$1"; }
 if ! command -v "$PYTHON" >/dev/null; then
   PYTHON=python3
 fi
+if [[ -x "$VENV/bin/python" ]] && ! "$VENV/bin/python" -m pip --version >/dev/null 2>&1; then
+  log "$VENV has no working pip (an interrupted first run?): recreating it"
+  rm -rf "$VENV"
+fi
 if [[ ! -x "$VENV/bin/python" ]]; then
   log "creating virtual environment $VENV"
-  "$PYTHON" -m venv "$VENV"
+  "$PYTHON" -m venv "$VENV" || {
+    log "python -m venv failed; on Debian install python3.11-venv (apt-get install python3.11-venv)"
+    rm -rf "$VENV"; exit 1; }
   # colcon must not mistake anything in the venv for a workspace package.
   touch "$VENV/COLCON_IGNORE"
 fi

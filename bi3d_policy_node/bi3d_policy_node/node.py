@@ -61,6 +61,11 @@ class PolicyNode(LifecycleNode):
                     else PolicyStatus.INVALID_CHECKPOINT)
             self._report(PolicyStatus.STATE_ERROR, code, str(err), checkpoint=path)
             return TransitionCallbackReturn.FAILURE
+        except Exception as err:  # e.g. a bad device name; rclpy would swallow it silently
+            self._report(PolicyStatus.STATE_ERROR, PolicyStatus.INVALID_CHECKPOINT,
+                         f"cannot load {path} on {device!r}: {type(err).__name__}: {err}",
+                         checkpoint=path)
+            return TransitionCallbackReturn.FAILURE
         self._policy, self._checkpoint = policy, path
         self.get_logger().info(f"loaded {policy.name} from {path}")
         return TransitionCallbackReturn.SUCCESS

@@ -41,6 +41,8 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
 
         self._joint_state: JointStateData | None = None
+        self._latest_observation: tuple[str, int] | None = None  # (episode_id, step)
+        self._past_episodes: set[str] = set()
         self._objects: list[SceneObjectState] = []
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.SENSOR)
         self.create_subscription(Observation, topics.OBSERVATION, self._on_observation,
@@ -56,9 +58,12 @@ class PlannerNode(Node):
 
     def _on_parameters(self, params) -> SetParametersResult:
         """Rebuild the planner when a planning parameter changes (validated by PlannerConfig)."""
-        values = {p.name: p.value for p in params}
+        fields = self._config.to_dict()
+        values = {p.name: p.value for p in params if p.name in fields}
+        if not values:
+            return SetParametersResult(successful=True)  # not a planning parameter
         try:
-            config = PlannerConfig(**{**self._config.to_dict(), **values})
+            config = PlannerConfig(**{**fields, **values})
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._planner.close()
@@ -71,11 +76,27 @@ class PlannerNode(Node):
         except conv.MessageError as err:
             self.get_logger().warning(f"ignoring joint state: {err}")
 
+    def _stale(self, episode_id: str, step: int) -> str:
+        """Why a keypose answers an observation older than the latest one, else ''."""
+        latest = self._latest_observation
+        if latest is None or (episode_id, step) == latest:
+            return ""
+        if episode_id == latest[0] and step < latest[1]:
+            return f"stale keypose: answers step {step}, the episode is at step {latest[1]}"
+        if episode_id != latest[0] and episode_id in self._past_episodes:
+            return f"stale keypose: answers episode {episode_id}, now at {latest[0]}"
+        return ""  # newer than what this planner has seen: its observation is on the way
+
     def _on_observation(self, msg: Observation) -> None:
+        if self._latest_observation is not None and \
+                self._latest_observation[0] != msg.episode_id:
+            self._past_episodes.add(self._latest_observation[0])
+        self._latest_observation = (msg.episode_id, msg.step)
         try:
             self._objects = [conv.scene_object_from_msg(o) for o in msg.objects]
-            if self._joint_state is None:
-                self._joint_state = conv.joint_state_from_msg(msg.joint_state)
+            # The observation's joints are at rest: the state the next plan must start from
+            # (a best-effort joint_states sample may be from mid-motion or lost).
+            self._joint_state = conv.joint_state_from_msg(msg.joint_state)
         except conv.MessageError as err:
             self.get_logger().warning(f"ignoring observation scene: {err}")
 
@@ -88,10 +109,15 @@ class PlannerNode(Node):
 
     def _on_keypose(self, msg: BimanualKeypose) -> None:
         started = time.perf_counter()
+        received = self._now()
         try:
             keypose = conv.keypose_from_msg(msg)
         except conv.MessageError as err:
             self._report(PlanStatus.INVALID_INPUT, str(err), msg.episode_id, msg.step)
+            return
+        stale = self._stale(msg.episode_id, msg.step)
+        if stale:
+            self._report(PlanStatus.INVALID_INPUT, stale, msg.episode_id, msg.step)
             return
         if self._joint_state is None:
             self._report(PlanStatus.NO_JOINT_STATE, "no joint state received yet",
@@ -108,7 +134,9 @@ class PlannerNode(Node):
         if result.status != PlanStatusCode.NONE:
             self._report(int(result.status), result.message, msg.episode_id, msg.step, elapsed)
             return
-        self._trajectory_pub.publish(conv.trajectory_to_msg(result.trajectory, self._now()))
+        # Stamped with the keypose's arrival: the sim refuses a trajectory stamped before
+        # the observation it is waiting on (planned from an older state).
+        self._trajectory_pub.publish(conv.trajectory_to_msg(result.trajectory, received))
         self._report(PlanStatus.NONE, "ok" + (" (direct)" if result.direct else ""),
                      msg.episode_id, msg.step, elapsed, result.duration)
 

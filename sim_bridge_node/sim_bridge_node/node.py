@@ -46,13 +46,14 @@ class SimBridgeNode(Node):
         renderer = declare_value(self, "renderer", "tiny",
                                  f"PyBullet renderer, one of {list(RENDERERS)}", read_only=True)
         self._default_seed = declare_int(self, "seed", 0,
-                                         "seed used when a reset request gives 0", 0, 2**31 - 1)
+                                         "seed used when a reset request gives 0", 0, 2**31 - 1,
+                                         read_only=True)
         step_limit = declare_int(self, "step_limit", 25, "keyposes per episode", 1, 1000,
                                  read_only=True)
         self._step_timeout = declare_float(
             self, "step_timeout", 120.0,
             "seconds to wait for a trajectory after an observation before the episode "
-            "ends with STEP_TIMEOUT (policy or planner gone)", 1.0, 3600.0)
+            "ends with STEP_TIMEOUT (policy or planner gone)", 1.0, 3600.0, read_only=True)
         self._sim = BimanualSim(SceneConfig(cameras=CameraConfig(
             image_size=image_size, names=cameras, renderer=renderer)))
         self._episode = Episode(step_limit=step_limit)
@@ -79,6 +80,7 @@ class SimBridgeNode(Node):
                                  qos.STATUS)
         self._frames = 0
         self._waiting_since: float | None = None  # monotonic time of the last observation
+        self._observed_at = 0  # ROS time (ns) the current observation went out
         self.create_timer(1.0, self._check_step_timeout)
         self._render_time = self._execute_time = 0.0
         self._publish_status(EpisodeStatus.NONE, "idle: call reset_episode")
@@ -110,6 +112,7 @@ class SimBridgeNode(Node):
 
     def _publish_observation(self, msg: Observation) -> None:
         self._waiting_since = time.monotonic()
+        self._observed_at = self.get_clock().now().nanoseconds
         self._publish_joint_state()
         for view in msg.cameras:
             rgb_pub, depth_pub, info_pub = self._camera_pubs[view.name]
@@ -154,6 +157,14 @@ class SimBridgeNode(Node):
         if not self._episode.running:
             self._publish_status(EpisodeStatus.INVALID_TRAJECTORY,
                                  "trajectory rejected: no running episode; call reset_episode")
+            return
+        stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        if 0 < stamp < self._observed_at:
+            # Planned before the observation it would act on: a late answer to an earlier
+            # step or episode (JointTrajectory carries no episode id). Not executed.
+            self._publish_status(EpisodeStatus.INVALID_TRAJECTORY,
+                                 "trajectory rejected: stamped before the current observation "
+                                 "(a stale plan for an earlier step)")
             return
         started = time.perf_counter()
         try:

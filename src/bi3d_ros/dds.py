@@ -33,7 +33,8 @@ def network_defaults() -> dict[str, str]:
 def apply_network_defaults(environ: MutableMapping[str, str] | None = None) -> dict[str, str]:
     """Set the defaults in ``environ`` (``os.environ`` by default) where the user has not.
 
-    A profile given through either Fast DDS variable counts as the user's choice.
+    A profile given through either Fast DDS variable counts as the user's choice; with a
+    discovery range other than LOCALHOST the loopback-only profile is not applied.
     Returns the variables that were set by this call.
     """
     env = os.environ if environ is None else environ
@@ -41,6 +42,8 @@ def apply_network_defaults(environ: MutableMapping[str, str] | None = None) -> d
     for name, value in network_defaults().items():
         if name == PROFILE_VARS[0] and any(env.get(v) for v in PROFILE_VARS):
             continue
+        if name == PROFILE_VARS[0] and env.get(DISCOVERY_RANGE_VAR, "LOCALHOST") != "LOCALHOST":
+            continue  # the user opted into other machines: the loopback profile would block it
         if not env.get(name):
             env[name] = value
             applied[name] = value

@@ -77,7 +77,7 @@ def read_episode_samples(path: Path | str) -> list[Sample]:
         else:
             kp = conv.keypose_from_msg(m.message)
             keyposes.setdefault((kp.episode_id, kp.step), kp)
-    keys = sorted(set(observations) & set(keyposes), key=lambda k: k[1])
+    keys = sorted(set(observations) & set(keyposes))  # by episode, then step
     return [(observations[k], keyposes[k]) for k in keys]
 
 

@@ -42,8 +42,10 @@ class EpisodeBags:
         bag = self._bags.get(episode_id)
         if bag is None:
             path = self.bag_path(episode_id)
-            if path.exists():
-                raise FileExistsError(f"bag {path} exists; record into an empty directory")
+            n = 1
+            while path.exists():  # e.g. a restarted sim bridge reuses episode ids
+                n += 1
+                path = self.bag_path(f"{episode_id}_{n}")
             bag = BagWriter(path, {**self.metadata, "episode_id": episode_id, **info})
             self._bags[episode_id] = bag
             self.current = episode_id

@@ -93,9 +93,12 @@ class StackClient(Node):
                            f"subscriptions not seen: {missing}")
 
     def _final(self, episode_id: str) -> EpisodeStatus | None:
+        """The status that ended the episode. A rejected trajectory ends it too: nothing
+        in the stack re-plans, so the episode would only wait for its step timeout."""
         with self._lock:
             ended = [s for s in self._episode_statuses.get(episode_id, [])
-                     if s.state in _STATE_NAMES]
+                     if s.state in _STATE_NAMES
+                     or s.error_code == EpisodeStatus.INVALID_TRAJECTORY]
         return ended[0] if ended else None
 
     def _stage_times(self, episode_id: str) -> StageTimes:
@@ -136,5 +139,5 @@ class StackClient(Node):
             return EpisodeResult(task, variation, seed, False, 0, "ERROR",
                                  f"episode did not end within {timeout} s", times)
         return EpisodeResult(task, variation, seed, final.state == EpisodeStatus.STATE_SUCCESS,
-                             final.step, _STATE_NAMES[final.state],
+                             final.step, _STATE_NAMES.get(final.state, "ERROR"),
                              final.error_msg if final.error_code else "", times)

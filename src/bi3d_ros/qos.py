@@ -13,10 +13,11 @@ from rclpy.qos import (
 # Observations drive one policy step each: none may be lost, but only the latest matter.
 # Transient local: the sim publishes one observation per step, so a policy or planner
 # whose subscription matched a moment late (discovery takes up to ~3 s here), or that
-# restarted mid-episode, still gets the observation the episode is waiting on.
+# restarted mid-episode, still gets the observation the episode is waiting on; depth 1
+# so it gets only that one (never an older step to answer again).
 OBSERVATION = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=2,
+    depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )

@@ -60,3 +60,11 @@ def test_env_script_applies_defaults_and_keeps_user_values():
     assert profile.resolve() == fastdds_profile_path().resolve()
     seen = _env_seen_by("source scripts/env.sh && env", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
     assert seen["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+def test_subnet_opt_in_drops_the_loopback_profile():
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    apply_network_defaults(env)
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in env
+    seen = _env_seen_by("source scripts/env.sh && env", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in seen

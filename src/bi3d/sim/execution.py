@@ -19,6 +19,7 @@ from bi3d.types import JointTrajectoryData
 
 _LIMIT_SLACK = 1e-3  # rad: numerical slack on joint limits
 _FINGER_UPPER = robot.FINGER_OPEN_WIDTH + 1e-3
+MAX_DURATION = 120.0  # s: a keypose motion is seconds long; bounds the work one request asks
 
 
 class TrajectoryErrorCode(IntEnum):
@@ -60,6 +61,10 @@ def validate_trajectory(traj: JointTrajectoryData) -> None:
     if times[0] < 0 or np.any(np.diff(times) <= 0):
         raise TrajectoryError(TrajectoryErrorCode.BAD_TIMES,
                               "times must start at >= 0 and increase strictly")
+    if times[-1] - times[0] > MAX_DURATION:
+        raise TrajectoryError(TrajectoryErrorCode.BAD_TIMES,
+                              f"trajectory lasts {times[-1] - times[0]:.1f} s; at most "
+                              f"{MAX_DURATION:.0f} s per keypose motion")
     idx = [names.index(n) for n in arm]
     q = pos[:, idx]
     lo, hi = np.tile(robot.JOINT_LOWER, 2), np.tile(robot.JOINT_UPPER, 2)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -122,7 +123,13 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = make_jobs(args.tasks, args.episodes, args.seed_start, args.variation,
                      args.image_size, args.out)
-    existing = [j for j in jobs if (args.out / bag_name(j.task, j.variation, j.seed)).exists()]
+    existing = []
+    for j in jobs:
+        path = args.out / bag_name(j.task, j.variation, j.seed)
+        if (path / "metadata.yaml").is_file():
+            existing.append(j)
+        elif path.exists():  # left unfinalised by an interrupted run: record it again
+            shutil.rmtree(path)
     if existing:
         print(f"skipping {len(existing)} episodes whose bags exist in {args.out}")
         jobs = [j for j in jobs if j not in existing]

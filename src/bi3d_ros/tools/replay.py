@@ -9,6 +9,7 @@ bi3d QoS, at the recorded pace scaled by ``--rate`` (0 = as fast as possible).
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from pathlib import Path
 
@@ -53,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
         for topic in wanted:
             type_name = recorded[topic][0]
             spec = specs.get(topic)
-            profile = spec.qos if spec is not None else qos.COMMAND
+            profile = copy.copy(spec.qos if spec is not None else qos.COMMAND)
+            profile.depth = 1000  # --rate 0 publishes faster than acks: keep what is unsent
             publishers[topic] = node.create_publisher(message_class(type_name), topic, profile)
         deadline = time.monotonic() + args.wait_for_subscribers
         while time.monotonic() < deadline and not all(

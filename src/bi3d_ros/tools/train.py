@@ -36,13 +36,19 @@ def main(argv: list[str] | None = None) -> int:
     cache = args.out / "samples.pkl"
     rank = int(os.environ.get("RANK", "0"))
     bags = find_bags(args.bags)
+    wanted = {"bags": [str(b) for b in bags], "filter": sorted(args.tasks or [])}
+    if rank == 0 and cache.exists():
+        with open(cache, "rb") as fh:
+            cached = pickle.load(fh)
+        if {"bags": cached.get("bags"), "filter": cached.get("filter")} != wanted:
+            print(f"{cache} was built from other bags or tasks: rebuilding it")
+            cache.unlink()
     if rank == 0 and not cache.exists():
         samples, per_task = load_demo_samples(args.bags, tasks=args.tasks)
         args.out.mkdir(parents=True, exist_ok=True)
         tmp = cache.with_suffix(".tmp")
         with open(tmp, "wb") as fh:
-            pickle.dump({"samples": samples, "tasks": sorted(per_task),
-                         "bags": [str(b) for b in bags]}, fh)
+            pickle.dump({"samples": samples, "tasks": sorted(per_task), **wanted}, fh)
         tmp.replace(cache)
         print(f"{len(samples)} samples from {sum(per_task.values())} demos: {per_task}")
     elif rank != 0:
