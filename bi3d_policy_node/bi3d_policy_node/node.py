@@ -36,6 +36,9 @@ class PolicyNode(LifecycleNode):
                                   "configure and activate at start", read_only=True)
         self._policy: Policy | None = None
         self._checkpoint = ""
+        # Why the last configure failed, repeated to every observation until fixed.
+        self._load_error = (PolicyStatus.MISSING_CHECKPOINT,
+                            "no policy loaded: set 'checkpoint' and configure the node")
         self._active = False
         self._status_pub = self.create_publisher(PolicyStatus, topics.POLICY_STATUS, qos.STATUS)
         self._keypose_pub = self.create_publisher(BimanualKeypose, topics.KEYPOSE, qos.COMMAND)
@@ -46,26 +49,29 @@ class PolicyNode(LifecycleNode):
             self.trigger_activate()
 
     # --- lifecycle ----------------------------------------------------------------
+    def _configure_failed(self, code: int, text: str, path: str) -> TransitionCallbackReturn:
+        self._load_error = (code, text)
+        self._report(PolicyStatus.STATE_ERROR, code, text, checkpoint=path)
+        return TransitionCallbackReturn.FAILURE
+
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         path = self.get_parameter("checkpoint").value
         device = self.get_parameter("device").value
         torch.set_num_threads(self.get_parameter("threads").value)
         if not path:
-            self._report(PolicyStatus.STATE_ERROR, PolicyStatus.MISSING_CHECKPOINT,
-                         "parameter 'checkpoint' is empty: give the path of a policy checkpoint")
-            return TransitionCallbackReturn.FAILURE
+            return self._configure_failed(
+                PolicyStatus.MISSING_CHECKPOINT,
+                "parameter 'checkpoint' is empty: give the path of a policy checkpoint", path)
         try:
             policy = load_policy(path, device)
         except CheckpointError as err:
             code = (PolicyStatus.MISSING_CHECKPOINT if "does not exist" in str(err)
                     else PolicyStatus.INVALID_CHECKPOINT)
-            self._report(PolicyStatus.STATE_ERROR, code, str(err), checkpoint=path)
-            return TransitionCallbackReturn.FAILURE
+            return self._configure_failed(code, str(err), path)
         except Exception as err:  # e.g. a bad device name; rclpy would swallow it silently
-            self._report(PolicyStatus.STATE_ERROR, PolicyStatus.INVALID_CHECKPOINT,
-                         f"cannot load {path} on {device!r}: {type(err).__name__}: {err}",
-                         checkpoint=path)
-            return TransitionCallbackReturn.FAILURE
+            return self._configure_failed(
+                PolicyStatus.INVALID_CHECKPOINT,
+                f"cannot load {path} on {device!r}: {type(err).__name__}: {err}", path)
         self._policy, self._checkpoint = policy, path
         self.get_logger().info(f"loaded {policy.name} from {path}")
         return TransitionCallbackReturn.SUCCESS
@@ -99,9 +105,8 @@ class PolicyNode(LifecycleNode):
     def _on_observation(self, msg: Observation) -> None:
         episode, step = msg.episode_id, msg.step
         if not self._active or self._policy is None:
-            self._report(PolicyStatus.STATE_ERROR, PolicyStatus.MISSING_CHECKPOINT,
-                         "no policy loaded: set 'checkpoint' and configure the node",
-                         episode, step)
+            code, text = self._load_error
+            self._report(PolicyStatus.STATE_ERROR, code, text, episode, step)
             return
         try:
             obs = conv.observation_from_msg(msg)

@@ -101,17 +101,23 @@ def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, ch
         assert node.stop() == 0, node.log()
 
 
-def test_missing_checkpoint_is_reported_and_the_node_keeps_running(tmp_path):
-    missing = tmp_path / "nowhere.pt"
-    node = NodeProcess("policy", ["-p", f"checkpoint:={missing}"], tmp_path / "policy.log")
+@pytest.mark.parametrize("kind", ["missing", "corrupt"])
+def test_bad_checkpoint_is_reported_and_the_node_keeps_running(tmp_path, kind):
+    path = tmp_path / "policy.pt"
+    if kind == "corrupt":
+        path.write_bytes(b"not a torch checkpoint")
+    expected = {"missing": PolicyStatus.MISSING_CHECKPOINT,
+                "corrupt": PolicyStatus.INVALID_CHECKPOINT}[kind]
+    node = NodeProcess("policy", ["-p", f"checkpoint:={path}"], tmp_path / "policy.log")
     probe = _probe()
     try:
         probe.wait_for_subscribers(topics.OBSERVATION)
         pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
         pub.publish(_observation(seed=1, step=0))
         status = _status_for(probe, 0)
-        assert status.error_code == PolicyStatus.MISSING_CHECKPOINT
+        assert status.error_code == expected, status.error_msg
         assert status.state == PolicyStatus.STATE_ERROR
+        assert str(path) in status.error_msg
         assert probe.messages(topics.KEYPOSE) == []
         assert node.process.poll() is None
     finally:

@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
                        + (f" ({result.error})" if result.error else ""))
     except KeyboardInterrupt:
         print("interrupted: reporting the episodes that finished", file=sys.stderr)
+    except (TimeoutError, RuntimeError) as err:  # the stack is not (all) up
+        print(f"error: {err}", file=sys.stderr)
     finally:
         executor.shutdown()
         client.destroy_node()
