@@ -23,12 +23,15 @@ OBSERVATION = QoSProfile(
 )
 # Camera images and joint states are for viewers and recording: latest wins.
 SENSOR = qos_profile_sensor_data
-# Commands (keyposes, trajectories): reliable with a small queue.
+# Commands (keyposes, trajectories): one per step, none may be lost. Transient local with
+# depth 1 for the same reason as observations: a subscriber (recorder, planner, sim) that
+# matched the publisher a moment late still gets the step's command. Stale commands are
+# refused by the receivers (planner: episode/step; sim: trajectory stamp).
 COMMAND = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=10,
+    depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 # Status topics: a late joiner sees the last status at once.
 STATUS = QoSProfile(

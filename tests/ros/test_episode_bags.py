@@ -18,7 +18,8 @@ def _cdr(step: int) -> bytes:
 def test_messages_go_to_the_bag_of_their_episode(tmp_path):
     bags = EpisodeBags(tmp_path, {"checkpoint": "c.pt"})
     kp = "bi3d_msgs/msg/BimanualKeypose"
-    bags.write("/bi3d/keypose", kp, 1, _cdr(0))  # before any episode: dropped
+    bags.write("/bi3d/keypose", kp, 1, _cdr(0))  # before any episode, untagged: dropped
+    bags.write("/bi3d/keypose", kp, 1, _cdr(5), episode_id="ep-1")  # before its status: kept
     bags.on_episode("ep-1", {"task": "lift_tray", "seed": "1"})
     bags.write("/bi3d/keypose", kp, 2, _cdr(1))
     bags.write("/bi3d/joint_states", kp, 3, _cdr(2))  # no id: current episode
@@ -29,7 +30,7 @@ def test_messages_go_to_the_bag_of_their_episode(tmp_path):
     paths = bags.close()
     assert bags.dropped == 1
     assert sorted(p.name for p in paths) == ["ep-1", "ep-2"]
-    assert bag_topics(tmp_path / "ep-1") == {"/bi3d/keypose": (kp, 2),
+    assert bag_topics(tmp_path / "ep-1") == {"/bi3d/keypose": (kp, 3),
                                              "/bi3d/joint_states": (kp, 1)}
     assert bag_topics(tmp_path / "ep-2") == {"/bi3d/keypose": (kp, 1)}
     meta = bag_metadata(tmp_path / "ep-1")
