@@ -42,7 +42,7 @@ class PlannerNode(Node):
 
         self._joint_state: JointStateData | None = None
         self._latest_observation: tuple[str, int] | None = None  # (episode_id, step)
-        self._past_episodes: set[str] = set()
+        self._pending: tuple[BimanualKeypose, float] | None = None  # keypose, arrival time
         self._objects: list[SceneObjectState] = []
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.SENSOR)
         self.create_subscription(Observation, topics.OBSERVATION, self._on_observation,
@@ -76,21 +76,7 @@ class PlannerNode(Node):
         except conv.MessageError as err:
             self.get_logger().warning(f"ignoring joint state: {err}")
 
-    def _stale(self, episode_id: str, step: int) -> str:
-        """Why a keypose answers an observation older than the latest one, else ''."""
-        latest = self._latest_observation
-        if latest is None or (episode_id, step) == latest:
-            return ""
-        if episode_id == latest[0] and step < latest[1]:
-            return f"stale keypose: answers step {step}, the episode is at step {latest[1]}"
-        if episode_id != latest[0] and episode_id in self._past_episodes:
-            return f"stale keypose: answers episode {episode_id}, now at {latest[0]}"
-        return ""  # newer than what this planner has seen: its observation is on the way
-
     def _on_observation(self, msg: Observation) -> None:
-        if self._latest_observation is not None and \
-                self._latest_observation[0] != msg.episode_id:
-            self._past_episodes.add(self._latest_observation[0])
         self._latest_observation = (msg.episode_id, msg.step)
         try:
             self._objects = [conv.scene_object_from_msg(o) for o in msg.objects]
@@ -99,6 +85,13 @@ class PlannerNode(Node):
             self._joint_state = conv.joint_state_from_msg(msg.joint_state)
         except conv.MessageError as err:
             self.get_logger().warning(f"ignoring observation scene: {err}")
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            if (pending[0].episode_id, pending[0].step) == self._latest_observation:
+                self._plan(*pending)
+            else:
+                self.get_logger().info(f"dropping keypose {pending[0].episode_id}/"
+                                       f"{pending[0].step}: not for the latest observation")
 
     def _report(self, code: int, text: str, episode_id: str, step: int,
                 planning_time: float = 0.0, duration: float = 0.0) -> None:
@@ -108,16 +101,24 @@ class PlannerNode(Node):
             self.get_logger().error(f"plan for {episode_id}/{step} failed ({code}): {text}")
 
     def _on_keypose(self, msg: BimanualKeypose) -> None:
-        started = time.perf_counter()
+        """Plan a keypose against the observation it answers: with observations coming in,
+        one for another (episode, step) waits until its observation arrives (the topics
+        race) and is dropped when a different one does (a late answer to an old step, or
+        history replayed to a restarted planner). Without observations (joint states
+        only) every keypose is planned."""
         received = self._now()
+        latest = self._latest_observation
+        if latest is not None and (msg.episode_id, msg.step) != latest:
+            self._pending = (msg, received)
+            return
+        self._plan(msg, received)
+
+    def _plan(self, msg: BimanualKeypose, received: float) -> None:
+        started = time.perf_counter()
         try:
             keypose = conv.keypose_from_msg(msg)
         except conv.MessageError as err:
             self._report(PlanStatus.INVALID_INPUT, str(err), msg.episode_id, msg.step)
-            return
-        stale = self._stale(msg.episode_id, msg.step)
-        if stale:
-            self._report(PlanStatus.INVALID_INPUT, stale, msg.episode_id, msg.step)
             return
         if self._joint_state is None:
             self._report(PlanStatus.NO_JOINT_STATE, "no joint state received yet",

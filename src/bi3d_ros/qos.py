@@ -23,13 +23,14 @@ OBSERVATION = QoSProfile(
 )
 # Camera images and joint states are for viewers and recording: latest wins.
 SENSOR = qos_profile_sensor_data
-# Commands (keyposes, trajectories): one per step, none may be lost. Transient local with
-# depth 1 for the same reason as observations: a subscriber (recorder, planner, sim) that
-# matched the publisher a moment late still gets the step's command. Stale commands are
-# refused by the receivers (planner: episode/step; sim: trajectory stamp).
+# Commands (keyposes, trajectories): one per step, none may be lost. Transient local for
+# the same reason as observations: a subscriber (recorder, planner, sim) that matched the
+# publisher late (episodes can be shorter than discovery) still gets the recent commands.
+# Receivers refuse stale ones: the planner plans a keypose only against the observation
+# it answers, the sim refuses trajectories stamped before its current observation.
 COMMAND = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1,
+    depth=10,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
