@@ -13,7 +13,7 @@ CHECKPOINT="$ROOT/checkpoints/bi3d_cpu.pt"
 OUT="$ROOT/runs/$(date +%Y%m%d_%H%M%S)"
 EPISODES=2
 TASKS=""
-STEP_LIMIT=10
+STEP_LIMIT=25  # PerAct2 keypose limit
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --checkpoint) CHECKPOINT="$2"; shift 2 ;;
