@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from abc import ABC, abstractmethod
 from typing import Protocol
 
 import torch
@@ -33,13 +34,14 @@ def _pad(items: list[Tensor], max_tokens: int) -> tuple[Tensor, Tensor]:
     return emb, mask
 
 
-class _CachedEncoder:
+class _CachedEncoder(ABC):
     def __init__(self, cfg: LanguageConfig) -> None:
         self.cfg = cfg
         self._cache: dict[str, Tensor] = {}
 
+    @abstractmethod
     def _embed_one(self, text: str) -> Tensor:  # (L, E)
-        raise NotImplementedError
+        """Per-token embeddings of one instruction."""
 
     def encode(self, instructions: list[str]) -> tuple[Tensor, Tensor]:
         for text in instructions:

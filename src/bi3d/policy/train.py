@@ -33,16 +33,15 @@ def load_samples(paths: Iterable[str | Path]) -> list[Sample]:
     """Training pairs from pickle files (a list of (ObservationData, BimanualKeyposeData), or a
     dict with key "samples") or folders of them. Only load pickles you wrote yourself.
 
-    Bag folders are read by the data layer (``bi3d.data``), which converts them to pairs.
+    Demo bags are read by ``load_bag_samples`` (``--bags``).
     """
     out: list[Sample] = []
     for path in map(Path, paths):
         if path.is_dir():
             files = sorted(path.glob("*.pkl"))
             if not files:
-                raise NotImplementedError(
-                    f"{path} has no *.pkl sample files; bag folders are read by bi3d.data "
-                    "(convert them to pickled (ObservationData, BimanualKeyposeData) pairs)"
+                raise FileNotFoundError(
+                    f"{path} has no *.pkl sample files; for a folder of demo bags use --bags"
                 )
         else:
             files = [path]
@@ -53,6 +52,18 @@ def load_samples(paths: Iterable[str | Path]) -> list[Sample]:
                 data = data["samples"]
             out.extend((obs, tgt) for obs, tgt in data)
     return out
+
+
+def load_bag_samples(paths: Iterable[str | Path]) -> list[Sample]:
+    """Training pairs of the demo bags under ``paths`` (successful demos only).
+
+    The bag reader lives in the ROS layer because it needs the message definitions; it is
+    imported here, for this option only, so the training core stays importable without ROS.
+    """
+    from bi3d_ros.demo_bags import load_demo_samples
+
+    samples, _ = load_demo_samples(list(paths))
+    return samples
 
 
 def _dist_info() -> tuple[int, int]:
@@ -179,7 +190,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--samples", nargs="+", help="pickled sample lists or folders of them")
-    src.add_argument("--bags", nargs="+", help="demo bag folders (read through bi3d.data)")
+    src.add_argument("--bags", nargs="+", help="demo bags or folders of them")
     src.add_argument("--synthetic", type=int, help="N synthetic box scenes (smoke tests)")
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
     p.add_argument("--config", help="JSON file with a full config dict (overrides --preset)")
@@ -245,7 +256,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.samples:
         samples = load_samples(args.samples)
     elif args.bags:
-        samples = load_samples(args.bags)
+        samples = load_bag_samples(args.bags)
     else:
         from bi3d.policy.synthetic import make_samples
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from abc import abstractmethod
+
 import numpy as np
 import pybullet as pb
 
@@ -39,8 +41,9 @@ class _LiftTask(Task):
     def build(self, scene: BimanualScene) -> None:
         self._build(scene)
 
+    @abstractmethod
     def _build(self, scene: BimanualScene) -> None:
-        raise NotImplementedError
+        """Add this task's objects (the lift bookkeeping is shared)."""
 
     def success(self, scene: BimanualScene) -> bool:
         rise = scene.body_pose(self.obj).position[2] - self.start_z
