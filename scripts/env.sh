@@ -21,6 +21,6 @@ fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 if [[ "$ROS_AUTOMATIC_DISCOVERY_RANGE" == "LOCALHOST" && -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" \
       && -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]]; then
-  export FASTRTPS_DEFAULT_PROFILES_FILE="$BI3D_ROOT/src/bi3d_ros/resources/fastdds_localhost.xml"
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$BI3D_ROOT/src/bi3d_ros/bi3d_ros/resources/fastdds_localhost.xml"
 fi
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"

@@ -16,8 +16,8 @@ case "$name" in
   sim_bridge) package=sim_bridge_node; executable=sim_bridge_node ;;
   policy) package=bi3d_policy_node; executable=bi3d_policy_node ;;
   planner) package=planner_node; executable=planner_node ;;
-  recorder) package=bi3d; executable=bi3d_recorder ;;
-  sample_publisher) package=bi3d; executable=bi3d_sample_publisher ;;
+  recorder) package=bi3d_ros; executable=bi3d_recorder ;;
+  sample_publisher) package=bi3d_ros; executable=bi3d_sample_publisher ;;
   *) echo "unknown node '$name'" >&2; usage ;;
 esac
 

@@ -73,12 +73,16 @@ if ! stage_done msgs "$msgs_hash"; then
 fi
 
 # 3. The project's own packages (editable: source edits need no reinstall).
-own_hash="$(inputs_hash src/pyproject.toml src/setup.py src/setup.cfg src/package.xml \
+own_hash="$(inputs_hash src/bi3d/pyproject.toml src/bi3d/setup.py src/bi3d/setup.cfg \
+  src/bi3d_ros/setup.py src/bi3d_ros/setup.cfg \
   sim_bridge_node/setup.py bi3d_policy_node/setup.py planner_node/setup.py)$deps_hash"
 if ! stage_done own "$own_hash"; then
-  log "installing bi3d, bi3d_ros and the node packages"
+  log "installing bi3d (core), bi3d_ros and the node packages"
+  # The layout before the core/ROS split installed one project from src/: remove it first.
+  "$VPY" -m pip uninstall --quiet --yes bi3d >/dev/null 2>&1 || true
   "$VPY" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
-    -e "$ROOT/src" -e "$ROOT/sim_bridge_node" -e "$ROOT/bi3d_policy_node" -e "$ROOT/planner_node"
+    -e "$ROOT/src/bi3d" -e "$ROOT/src/bi3d_ros" \
+    -e "$ROOT/sim_bridge_node" -e "$ROOT/bi3d_policy_node" -e "$ROOT/planner_node"
   mark_done own "$own_hash"
 fi
 log "environment ready: $VENV"

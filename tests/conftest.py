@@ -1,12 +1,2 @@
-"""Shared test setup: DDS stays on loopback and each test run gets its own ROS domain."""
-
-from __future__ import annotations
-
-import os
-
-from bi3d_ros.dds import apply_network_defaults
-
-# Before any rclpy context exists: the same defaults the scripts and nodes apply.
-apply_network_defaults()
-# A domain of our own, so concurrent test runs on this machine never see each other.
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+"""Shared test setup. ROS-free: the core's tests (tests/unit) run without any ROS wheel;
+tests/ros and tests/integration set up DDS in their own conftest."""

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rosbags.interfaces import Nodetype
 
-from bi3d_ros.bag import BagWriter, bag_metadata, bag_topics, bi3d_typestore, read_bag
+from bi3d.data.bags import BagWriter, bag_metadata, bag_topics, bi3d_typestore, read_bag
 
 _NUMPY_TYPES = {
     "bool": np.bool_, "byte": np.uint8, "char": np.uint8, "int8": np.int8, "uint8": np.uint8,

@@ -17,7 +17,7 @@ from bi3d.policy.config import (
 )
 from bi3d.policy.policy import Bi3DPolicy
 from bi3d.policy.train import train
-from bi3d_ros.demo_bags import load_demo_samples
+from bi3d.data.demos import load_demo_samples
 from bi3d_ros.tools.generate_demos import DemoJob, record_demo
 
 

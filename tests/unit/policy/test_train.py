@@ -1,12 +1,11 @@
 import json
-import pickle
 import subprocess
 import sys
 
 import torch
 
 from bi3d.policy.policy import Bi3DPolicy
-from bi3d.policy.train import load_samples, main, train
+from bi3d.policy.train import main, train
 
 from .conftest import tiny_config
 
@@ -32,21 +31,13 @@ def test_train_checkpoints_curve_and_resume(tiny_samples, tmp_path):
     assert torch.load(tmp_path / "checkpoint_last.pt", weights_only=True)["extra"]["iteration"] == 8
 
 
-def test_load_samples_from_pickles(tiny_samples, tmp_path):
-    (tmp_path / "a.pkl").write_bytes(pickle.dumps(tiny_samples[:2]))
-    (tmp_path / "b.pkl").write_bytes(pickle.dumps({"samples": tiny_samples[2:]}))
-    assert len(load_samples([tmp_path])) == 4
-    assert len(load_samples([tmp_path / "a.pkl"])) == 2
-
-
 def test_cli_trains_from_a_config_file(tiny_samples, tmp_path):
     cfg = tiny_config()
     (tmp_path / "cfg.json").write_text(json.dumps(cfg.to_dict()))
-    (tmp_path / "s.pkl").write_bytes(pickle.dumps(tiny_samples))
     main(
         [
-            "--samples",
-            str(tmp_path / "s.pkl"),
+            "--synthetic",
+            "2",
             "--config",
             str(tmp_path / "cfg.json"),
             "--out",

@@ -1,8 +1,14 @@
 """Training loop and CLI for Bi3D Diffuser Actor.
 
-    python -m bi3d.policy.train --samples demos.pkl --out runs/cpu
-    python -m bi3d.policy.train --synthetic 16 --iterations 200 --out /tmp/run --language hash
-    torchrun --nproc_per_node 2 -m bi3d.policy.train --synthetic 8 --iterations 20 --out /tmp/ddp
+    bi3d_train --bags data/demos/train --out runs/train_cpu --iterations 4000
+    bi3d_train --bags data/demos/train --tasks lift_ball push_box --out runs/two --resume
+    bi3d_train --synthetic 16 --iterations 200 --out /tmp/run --language hash   # smoke test
+    torchrun --nproc_per_node 2 -m bi3d.policy.train --bags data/demos/train --out /tmp/ddp
+
+(``bi3d_train`` and ``python -m bi3d.policy.train`` are the same CLI.) Demo bags are read
+without ROS; the checkpoint records the tasks it was trained on. ``--resume`` continues
+from OUT/checkpoint_last.pt with the weights, optimizer state and random streams saved
+there, so an interrupted run ends where an uninterrupted one would.
 
 Data-parallel under torchrun (gloo on CPU, nccl on GPU): every rank draws its own batches
 from the same in-memory dataset with its own seed; rank 0 writes checkpoints and plots.
@@ -14,14 +20,15 @@ import argparse
 import json
 import math
 import os
-import pickle
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import torch
 import torch.distributed as dist
 
+from bi3d.data.demos import load_demo_samples
 from bi3d.policy.config import PolicyConfig, preset
 from bi3d.policy.dataset import KeyposeDataset, Sample
 from bi3d.policy.policy import Bi3DPolicy
@@ -29,41 +36,16 @@ from bi3d.policy.policy import Bi3DPolicy
 LOSS_KEYS = ("loss", "position", "rotation", "open", "ignore_collision")
 
 
-def load_samples(paths: Iterable[str | Path]) -> list[Sample]:
-    """Training pairs from pickle files (a list of (ObservationData, BimanualKeyposeData), or a
-    dict with key "samples") or folders of them. Only load pickles you wrote yourself.
-
-    Demo bags are read by ``load_bag_samples`` (``--bags``).
-    """
-    out: list[Sample] = []
-    for path in map(Path, paths):
-        if path.is_dir():
-            files = sorted(path.glob("*.pkl"))
-            if not files:
-                raise FileNotFoundError(
-                    f"{path} has no *.pkl sample files; for a folder of demo bags use --bags"
-                )
-        else:
-            files = [path]
-        for f in files:
-            with open(f, "rb") as fh:
-                data = pickle.load(fh)
-            if isinstance(data, dict):
-                data = data["samples"]
-            out.extend((obs, tgt) for obs, tgt in data)
-    return out
-
-
-def load_bag_samples(paths: Iterable[str | Path]) -> list[Sample]:
-    """Training pairs of the demo bags under ``paths`` (successful demos only).
-
-    The bag reader lives in the ROS layer because it needs the message definitions; it is
-    imported here, for this option only, so the training core stays importable without ROS.
-    """
-    from bi3d_ros.demo_bags import load_demo_samples
-
-    samples, _ = load_demo_samples(list(paths))
-    return samples
+def load_bag_samples(paths: Iterable[str | Path],
+                     tasks: list[str] | None = None) -> tuple[list[Sample], list[str]]:
+    """Training pairs of the successful demo bags under ``paths`` (only ``tasks`` if given),
+    and the tasks found. ROS-free: rosbags with the shipped bi3d_msgs definitions."""
+    samples, per_task = load_demo_samples(list(paths), tasks=tasks)
+    if not samples:
+        raise FileNotFoundError(
+            f"no successful demos{f' of {tasks}' if tasks else ''} in {[str(p) for p in paths]}")
+    print(f"{len(samples)} samples from {sum(per_task.values())} demos: {per_task}")
+    return samples, sorted(per_task)
 
 
 def _dist_info() -> tuple[int, int]:
@@ -102,10 +84,15 @@ def train(
     iterations: int | None = None,
     resume: str | Path | None = None,
     progress: bool = True,
+    checkpoint_extra: dict[str, Any] | None = None,
 ) -> dict[str, list[float]]:
     """Train ``policy`` in place; returns the loss history (means over each log window).
 
-    Fits the normalisation stats on ``data`` unless they are set (or resumed).
+    Fits the normalisation stats on ``data`` unless they are set (or resumed). ``resume``
+    restores weights, optimizer state, history and both random streams (batch sampling and
+    the global torch generator used for diffusion noise), so training on from a checkpoint
+    gives the weights an uninterrupted run would. ``checkpoint_extra`` is stored in every
+    checkpoint's extra (e.g. the training tasks).
     """
     tc = policy.cfg.training
     iterations = iterations or tc.iterations
@@ -118,10 +105,18 @@ def train(
     opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
     history: dict[str, list[float]] = {k: [] for k in ("iteration", *LOSS_KEYS)}
     start = 0
+    gen = torch.Generator().manual_seed(tc.seed + 1000 * rank)
+    torch.manual_seed(tc.seed + 1000 * rank)  # diffusion noise / timesteps
     if resume is not None and Path(resume).is_file():
         extra = policy.load_weights(resume)
         opt.load_state_dict(extra["optimizer"])
         start, history = int(extra["iteration"]), extra["history"]
+        if world == 1 and "rng_batches" in extra:  # per-rank streams are not saved
+            gen.set_state(extra["rng_batches"])
+            torch.set_rng_state(extra["rng_torch"])
+        else:
+            gen.manual_seed(tc.seed + 1000 * rank + start)
+            torch.manual_seed(tc.seed + 1000 * rank + start)
     ddp_model: torch.nn.Module = model
     if world > 1:
         if not dist.is_initialized():
@@ -131,8 +126,6 @@ def train(
             device_ids=[policy.device.index] if policy.device.type == "cuda" else None,
             find_unused_parameters=False,
         )
-    gen = torch.Generator().manual_seed(tc.seed + 1000 * rank + start)
-    torch.manual_seed(tc.seed + 1000 * rank + start)  # diffusion noise / timesteps
     out = Path(out_dir) if out_dir is not None else None
     bar = None
     if progress and rank == 0:
@@ -171,7 +164,9 @@ def train(
             bar.update(1)
         due = step % tc.checkpoint_every == 0 or step == iterations
         if out is not None and rank == 0 and due:
-            extra = {"optimizer": opt.state_dict(), "iteration": step, "history": history}
+            extra = {**(checkpoint_extra or {}), "optimizer": opt.state_dict(),
+                     "iteration": step, "history": history,
+                     "rng_batches": gen.get_state(), "rng_torch": torch.get_rng_state()}
             policy.save(out / "checkpoint_last.pt", extra)
             if history["iteration"]:
                 save_loss_curve(history, out / "loss_curve.png")
@@ -184,14 +179,14 @@ def train(
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
-        prog="python -m bi3d.policy.train",
+        prog="bi3d_train",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--samples", nargs="+", help="pickled sample lists or folders of them")
     src.add_argument("--bags", nargs="+", help="demo bags or folders of them")
     src.add_argument("--synthetic", type=int, help="N synthetic box scenes (smoke tests)")
+    p.add_argument("--tasks", nargs="+", help="with --bags: only these tasks (default: all)")
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
     p.add_argument("--config", help="JSON file with a full config dict (overrides --preset)")
     p.add_argument("--out", required=True, help="folder for checkpoints and the loss curve")
@@ -245,7 +240,7 @@ def _config_from_args(args: argparse.Namespace) -> PolicyConfig:
     return PolicyConfig.from_dict(cfg_dict)
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     torch.set_num_threads(args.threads)
     cfg = _config_from_args(args)
@@ -253,10 +248,9 @@ def main(argv: list[str] | None = None) -> None:
     device = args.device
     if device == "cuda" and world > 1:
         device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
-    if args.samples:
-        samples = load_samples(args.samples)
-    elif args.bags:
-        samples = load_bag_samples(args.bags)
+    tasks: list[str] = []
+    if args.bags:
+        samples, tasks = load_bag_samples(args.bags, args.tasks)
     else:
         from bi3d.policy.synthetic import make_samples
 
@@ -273,7 +267,7 @@ def main(argv: list[str] | None = None) -> None:
     policy = Bi3DPolicy(cfg, device=device, seed=cfg.training.seed)
     t0 = time.time()
     resume = out / "checkpoint_last.pt" if args.resume else None
-    history = train(policy, samples, out, resume=resume)
+    history = train(policy, samples, out, resume=resume, checkpoint_extra={"tasks": tasks})
     if rank == 0:
         print(
             f"trained {history['iteration'][-1] if history['iteration'] else 0} iterations "
@@ -282,7 +276,8 @@ def main(argv: list[str] | None = None) -> None:
         )
     if world > 1 and dist.is_initialized():
         dist.destroy_process_group()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,16 +1,18 @@
-"""MCAP bags with rosbags: the bi3d typestore, a raw-CDR writer and a typed reader.
+"""MCAP bags with rosbags and no ROS: the bi3d typestore, a writer and a typed reader.
 
-rclpy's ``raw=True`` subscriptions hand over CDR bytes identical to rosbags'
-serialisation, so recorded messages are written without a deserialise/serialise cycle.
+The typestore is ROS 2 Jazzy's standard message set plus the bi3d_msgs definitions shipped
+with this package (``interfaces/``, the repository's ``msgs/``), so bags are read and written
+without rclpy or an installed bi3d_msgs. rclpy's ``raw=True`` subscriptions hand over CDR
+bytes identical to rosbags' serialisation, so a recorder writes them with ``write_raw``
+without a deserialise/serialise cycle.
 """
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -23,31 +25,19 @@ from rosbags.typesys.store import Typestore
 BI3D_MSGS = "bi3d_msgs"
 
 
-def bi3d_msgs_share_dir() -> Path:
-    """The installed ``share/bi3d_msgs``: from the ament index, else this interpreter's prefix."""
-    if os.environ.get("AMENT_PREFIX_PATH"):
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
-
-        try:
-            return Path(get_package_share_directory(BI3D_MSGS))
-        except PackageNotFoundError:
-            pass
-    candidate = Path(sys.prefix) / "share" / BI3D_MSGS
-    if not (candidate / "msg").is_dir():
-        raise FileNotFoundError(
-            f"bi3d_msgs interface definitions not found in {candidate}; run scripts/setup.sh"
-        )
-    return candidate
+def interface_dir() -> Path:
+    """The bi3d_msgs definitions this package ships: ``msg/*.msg`` and ``srv/*.srv``."""
+    path = Path(str(resources.files("bi3d.data") / "interfaces"))
+    if not (path / "msg").is_dir():
+        raise FileNotFoundError(f"bi3d_msgs definitions missing from {path}: reinstall bi3d")
+    return path
 
 
 @cache
 def bi3d_typestore() -> Typestore:
     """ROS 2 Jazzy typestore with every bi3d_msgs message and service registered."""
     store = get_typestore(Stores.ROS2_JAZZY)
-    share = bi3d_msgs_share_dir()
+    share = interface_dir()
     types: dict[str, Any] = {}
     for msg_file in sorted((share / "msg").glob("*.msg")):
         types.update(get_types_from_msg(msg_file.read_text(), f"{BI3D_MSGS}/msg/{msg_file.stem}"))
@@ -58,13 +48,6 @@ def bi3d_typestore() -> Typestore:
         types.update(get_types_from_msg(response, f"{name}_Response"))
     store.register(types)
     return store
-
-
-def ros_type_name(message: Any) -> str:
-    """``pkg/msg/Name`` of an rclpy message instance."""
-    cls = type(message)
-    package, kind = cls.__module__.split(".")[:2]
-    return f"{package}/{kind}/{cls.__name__}"
 
 
 class BagWriter:
@@ -102,24 +85,6 @@ class BagWriter:
         """Append a rosbags message object (serialised here)."""
         self.write_raw(topic, type_name, timestamp_ns,
                        self.typestore.serialize_cdr(message, type_name))
-
-    def write_message(self, topic: str, timestamp_ns: int, message: Any) -> None:
-        """Append an rclpy message (for bags written without a ROS graph, e.g. demos).
-
-        rclpy's serialisation leaves padding bytes uninitialised, which rosbags readers
-        may reject, so the CDR is normalised through rosbags before writing.
-        """
-        from rclpy.serialization import serialize_message
-
-        type_name = ros_type_name(message)
-        raw = serialize_message(message)
-        # rclpy may also append trailing bytes, which deserialize_cdr refuses; parse the
-        # message from the front with the type's own decoder and ignore what follows.
-        msgdef = self.typestore.get_msgdef(type_name)
-        decode = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
-        parsed, _ = decode(memoryview(raw)[4:], 0, msgdef.cls, self.typestore)
-        self.write_raw(topic, type_name, timestamp_ns,
-                       self.typestore.serialize_cdr(parsed, type_name))
 
     def close(self) -> None:
         if not self._closed:
@@ -165,3 +130,18 @@ def bag_metadata(path: Path | str) -> dict[str, str]:
     """The bag's custom metadata (task, variation, seed, checkpoint ...)."""
     info = yaml.safe_load((Path(path) / "metadata.yaml").read_text())
     return dict(info["rosbag2_bagfile_information"].get("custom_data") or {})
+
+
+def find_bags(paths: list[Path | str]) -> list[Path]:
+    """Bag directories in ``paths`` (each a bag, or a folder of bags), sorted."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if (p / "metadata.yaml").is_file():
+            out.append(p)
+        elif p.is_dir():
+            out.extend(sorted(d for d in p.iterdir() if (d / "metadata.yaml").is_file()))
+        else:
+            raise FileNotFoundError(f"{p} is neither a bag nor a folder of bags")
+    if not out:
+        raise FileNotFoundError(f"no bags found in {[str(p) for p in paths]}")
+    return out

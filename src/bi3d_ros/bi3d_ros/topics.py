@@ -1,4 +1,4 @@
-"""Names, types and QoS of the bi3d topics (DESIGN.md, Topics).
+"""Types and QoS of the bi3d topics (DESIGN.md, Topics); the names are ``bi3d.data.topics``.
 
 Names are relative, so they resolve under the node namespace (``/bi3d`` by default).
 """
@@ -9,26 +9,20 @@ from dataclasses import dataclass
 
 from rclpy.qos import QoSProfile
 
+from bi3d.data.topics import (  # noqa: F401  (re-exported: the names nodes use)
+    EPISODE_STATUS,
+    JOINT_STATES,
+    JOINT_TRAJECTORY,
+    KEYPOSE,
+    NAMESPACE,
+    OBSERVATION,
+    PLAN_STATUS,
+    POLICY_STATUS,
+    RESET_EPISODE,
+    camera_topic,
+)
 from bi3d.types import CAMERA_NAMES
 from bi3d_ros import qos
-
-NAMESPACE = "/bi3d"
-
-OBSERVATION = "observation"
-JOINT_STATES = "joint_states"
-KEYPOSE = "keypose"
-JOINT_TRAJECTORY = "joint_trajectory"
-PLAN_STATUS = "plan_status"
-EPISODE_STATUS = "episode_status"
-POLICY_STATUS = "policy_status"
-RESET_EPISODE = "reset_episode"
-
-
-def camera_topic(camera: str, stream: str) -> str:
-    """``cameras/<camera>/<stream>`` with stream one of rgb, depth, camera_info."""
-    if stream not in ("rgb", "depth", "camera_info"):
-        raise ValueError(f"unknown camera stream {stream!r}; use rgb, depth or camera_info")
-    return f"cameras/{camera}/{stream}"
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from rosbags.rosbag2 import Reader
 
-from bi3d_ros.bag import bag_metadata
+from bi3d.data.bags import bag_metadata
 
 
 def describe(path: Path) -> str:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from bi3d_ros.bag import BagWriter
+from bi3d.data.bags import BagWriter
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
 PENDING_LIMIT = 200  # messages per not-yet-announced episode

@@ -1,0 +1,245 @@
+"""Message <-> numpy conversions: the one module of the ROS layer that touches bi3d messages.
+
+``*_to_msg`` builds an rclpy message from ``bi3d.types``. ``*_from_msg`` decodes and validates
+a received message; the decoders are ``bi3d.data.decode``'s (field access only, shared with
+the ROS-free bag reader) and are re-exported here so nodes convert through one module.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Quaternion
+from geometry_msgs.msg import Pose as PoseMsg
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from shape_msgs.msg import SolidPrimitive
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from bi3d.data.decode import (  # noqa: F401  (re-exported: the nodes' decoders)
+    MessageError,
+    camera_from_msg,
+    depth_from_msg,
+    duration_from_msg,
+    intrinsics_from_msg,
+    joint_state_from_msg,
+    keypose_from_msg,
+    observation_from_msg,
+    pose_from_msg,
+    rgb_from_msg,
+    scene_object_from_msg,
+    time_from_msg,
+    trajectory_from_msg,
+)
+from bi3d.types import (
+    BimanualKeyposeData,
+    CameraFrame,
+    JointStateData,
+    JointTrajectoryData,
+    ObservationData,
+    Pose,
+    SceneObjectState,
+)
+from bi3d_msgs.msg import (
+    BimanualKeypose,
+    CameraView,
+    EpisodeStatus,
+    Observation,
+    PlanStatus,
+    PolicyStatus,
+    SceneObject,
+)
+
+WORLD_FRAME = "world"
+
+# --- time ---------------------------------------------------------------------------
+
+
+def time_to_msg(seconds: float) -> Time:
+    sec = math.floor(seconds)
+    return Time(sec=int(sec), nanosec=round((seconds - sec) * 1e9) % 1_000_000_000)
+
+
+def duration_to_msg(seconds: float) -> Duration:
+    sec = math.floor(seconds)
+    return Duration(sec=int(sec), nanosec=round((seconds - sec) * 1e9) % 1_000_000_000)
+
+
+def header(seconds: float, frame_id: str = WORLD_FRAME) -> Header:
+    return Header(stamp=time_to_msg(seconds), frame_id=frame_id)
+
+
+# --- poses --------------------------------------------------------------------------
+
+
+def pose_to_msg(pose: Pose) -> PoseMsg:
+    p, q = pose.position, pose.orientation_xyzw
+    return PoseMsg(
+        position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+        orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+    )
+
+
+# --- images -------------------------------------------------------------------------
+
+
+def rgb_to_msg(rgb: np.ndarray, stamp: float, frame_id: str) -> Image:
+    """(H, W, 3) uint8 -> Image rgb8."""
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    h, w, _ = rgb.shape
+    return Image(
+        header=header(stamp, frame_id), height=h, width=w, encoding="rgb8",
+        is_bigendian=0, step=w * 3, data=np.ascontiguousarray(rgb).tobytes(),
+    )
+
+
+def depth_to_msg(depth: np.ndarray, stamp: float, frame_id: str) -> Image:
+    """(H, W) float32 metres -> Image 32FC1."""
+    if depth.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got {depth.shape}")
+    h, w = depth.shape
+    data = np.ascontiguousarray(depth, dtype="<f4")
+    return Image(
+        header=header(stamp, frame_id), height=h, width=w, encoding="32FC1",
+        is_bigendian=0, step=w * 4, data=data.tobytes(),
+    )
+
+
+def camera_info_to_msg(intrinsics: np.ndarray, width: int, height: int, stamp: float,
+                       frame_id: str) -> CameraInfo:
+    k = np.asarray(intrinsics, dtype=np.float64).reshape(3, 3)
+    p = np.zeros((3, 4))
+    p[:, :3] = k
+    return CameraInfo(
+        header=header(stamp, frame_id), height=height, width=width,
+        distortion_model="plumb_bob", d=[0.0] * 5, k=k.flatten().tolist(),
+        r=np.eye(3).flatten().tolist(), p=p.flatten().tolist(),
+    )
+
+
+def camera_to_msg(frame: CameraFrame, stamp: float) -> CameraView:
+    frame_id = f"{frame.name}_optical"
+    h, w = frame.depth.shape
+    return CameraView(
+        name=frame.name,
+        rgb=rgb_to_msg(frame.rgb, stamp, frame_id),
+        depth=depth_to_msg(frame.depth, stamp, frame_id),
+        info=camera_info_to_msg(frame.intrinsics, w, h, stamp, frame_id),
+        pose=pose_to_msg(frame.pose),
+    )
+
+
+# --- joints -------------------------------------------------------------------------
+
+
+def joint_state_to_msg(state: JointStateData, stamp: float) -> JointState:
+    velocities = [] if state.velocities is None else [float(v) for v in state.velocities]
+    return JointState(
+        header=header(stamp, ""), name=list(state.names),
+        position=[float(v) for v in state.positions], velocity=velocities, effort=[],
+    )
+
+
+def trajectory_to_msg(traj: JointTrajectoryData, stamp: float) -> JointTrajectory:
+    points = []
+    for i, t in enumerate(traj.times):
+        point = JointTrajectoryPoint(
+            positions=[float(v) for v in traj.positions[i]],
+            time_from_start=duration_to_msg(float(t)),
+        )
+        if traj.velocities is not None:
+            point.velocities = [float(v) for v in traj.velocities[i]]
+        if traj.accelerations is not None:
+            point.accelerations = [float(v) for v in traj.accelerations[i]]
+        points.append(point)
+    return JointTrajectory(header=header(stamp), joint_names=list(traj.joint_names), points=points)
+
+
+# --- scene objects ------------------------------------------------------------------
+
+
+def scene_object_to_msg(obj: SceneObjectState) -> SceneObject:
+    return SceneObject(
+        name=obj.name,
+        pose=pose_to_msg(obj.pose),
+        primitives=[
+            SolidPrimitive(type=int(p.shape), dimensions=[float(d) for d in p.dimensions])
+            for p in obj.primitives
+        ],
+        primitive_poses=[pose_to_msg(p.pose) for p in obj.primitives],
+        attached_to=int(obj.attached_to),
+    )
+
+
+# --- observation and keypose ---------------------------------------------------------
+
+
+def observation_to_msg(obs: ObservationData) -> Observation:
+    return Observation(
+        header=header(obs.stamp),
+        episode_id=obs.episode_id,
+        step=obs.step,
+        task=obs.task,
+        variation=obs.variation,
+        instruction=obs.instruction,
+        cameras=[camera_to_msg(c, obs.stamp) for c in obs.cameras],
+        joint_state=joint_state_to_msg(obs.joint_state, obs.stamp),
+        left_ee_pose=pose_to_msg(obs.ee_poses[0]),
+        right_ee_pose=pose_to_msg(obs.ee_poses[1]),
+        left_open=bool(obs.gripper_open[0]),
+        right_open=bool(obs.gripper_open[1]),
+        objects=[scene_object_to_msg(o) for o in obs.objects],
+    )
+
+
+def keypose_to_msg(keypose: BimanualKeyposeData) -> BimanualKeypose:
+    return BimanualKeypose(
+        header=header(keypose.stamp),
+        episode_id=keypose.episode_id,
+        step=keypose.step,
+        left_pose=pose_to_msg(keypose.poses[0]),
+        right_pose=pose_to_msg(keypose.poses[1]),
+        left_open=bool(keypose.gripper_open[0]),
+        right_open=bool(keypose.gripper_open[1]),
+        left_ignore_collision=bool(keypose.ignore_collision[0]),
+        right_ignore_collision=bool(keypose.ignore_collision[1]),
+        policy_name=keypose.policy_name,
+    )
+
+
+# --- status messages ------------------------------------------------------------------
+
+
+def plan_status_to_msg(error_code: int, error_msg: str, episode_id: str, step: int,
+                       stamp: float, planning_time: float = 0.0,
+                       trajectory_duration: float = 0.0) -> PlanStatus:
+    return PlanStatus(
+        header=header(stamp), episode_id=episode_id, step=step, error_code=int(error_code),
+        error_msg=error_msg, planning_time=float(planning_time),
+        trajectory_duration=float(trajectory_duration),
+    )
+
+
+def policy_status_to_msg(state: int, error_code: int, error_msg: str, stamp: float,
+                         policy_name: str = "", checkpoint: str = "", episode_id: str = "",
+                         step: int = 0, inference_time: float = 0.0) -> PolicyStatus:
+    return PolicyStatus(
+        header=header(stamp), state=int(state), policy_name=policy_name, checkpoint=checkpoint,
+        episode_id=episode_id, step=step, error_code=int(error_code), error_msg=error_msg,
+        inference_time=float(inference_time),
+    )
+
+
+def episode_status_to_msg(episode_id: str, task: str, variation: int, seed: int, step: int,
+                          step_limit: int, state: int, error_code: int, error_msg: str,
+                          stamp: float, render_time: float = 0.0,
+                          execute_time: float = 0.0) -> EpisodeStatus:
+    return EpisodeStatus(
+        header=header(stamp), episode_id=episode_id, task=task, variation=int(variation),
+        seed=int(seed), step=int(step), step_limit=int(step_limit), state=int(state),
+        success=int(state) == EpisodeStatus.STATE_SUCCESS, error_code=int(error_code),
+        error_msg=error_msg, render_time=float(render_time), execute_time=float(execute_time),
+    )
