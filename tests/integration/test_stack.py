@@ -9,8 +9,8 @@ import signal
 import pytest
 from rclpy.serialization import deserialize_message
 
-from bi3d_msgs.msg import EpisodeStatus
 from bi3d.data.bags import bag_metadata, bag_topics, read_bag
+from bi3d_msgs.msg import EpisodeStatus
 from bi3d_ros.launch import NodeProcess, wait_until
 from bi3d_ros.tools import replay
 

@@ -9,9 +9,9 @@ import signal
 
 from rclpy.serialization import deserialize_message
 
+from bi3d.data.bags import bag_metadata, read_bag
 from bi3d.samples import sample_keypose, sample_observation
 from bi3d_msgs.msg import BimanualKeypose, Observation
-from bi3d.data.bags import bag_metadata, read_bag
 from bi3d_ros.conversions import keypose_to_msg, observation_to_msg
 from bi3d_ros.dds import fastdds_profile_path
 from bi3d_ros.launch import NodeProcess, process_environment, wait_until

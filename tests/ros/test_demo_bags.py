@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bi3d.types import CAMERA_NAMES
 from bi3d.data.bags import bag_metadata, bag_topics
 from bi3d.data.demos import load_demo_samples, read_episode_samples
+from bi3d.types import CAMERA_NAMES
 from bi3d_ros.tools import generate_demos
 
 

@@ -1,5 +1,5 @@
-from bi3d.samples import sample_keypose
 from bi3d.data.bags import bag_metadata, bag_topics, bi3d_typestore
+from bi3d.samples import sample_keypose
 from bi3d_ros.episode_bags import EpisodeBags
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from bi3d.data.demos import load_demo_samples
 from bi3d.geometry import quaternion_angle
 from bi3d.policy.config import (
     DenoiserConfig,
@@ -17,7 +18,6 @@ from bi3d.policy.config import (
 )
 from bi3d.policy.policy import Bi3DPolicy
 from bi3d.policy.train import train
-from bi3d.data.demos import load_demo_samples
 from bi3d_ros.tools.generate_demos import DemoJob, record_demo
 
 

@@ -28,6 +28,7 @@ from bi3d.types import (
     SceneObjectState,
 )
 
+
 class MessageError(ValueError):
     """A received message cannot be used; the text says which field and why."""
 
@@ -49,7 +50,8 @@ def duration_from_msg(duration: Any) -> float:
 
 
 def pose_from_msg(msg: Any, what: str = "pose") -> Pose:
-    """geometry_msgs/Pose -> validated Pose: finite position, non-zero finite quaternion (normalised on return)."""
+    """geometry_msgs/Pose -> validated Pose: finite position, non-zero finite quaternion
+    (normalised on return)."""
     p = np.array([msg.position.x, msg.position.y, msg.position.z])
     q = np.array([msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w])
     if not np.all(np.isfinite(p)):
@@ -140,7 +142,8 @@ def joint_state_from_msg(msg: Any, what: str = "joint_state") -> JointStateData:
 
 
 def trajectory_from_msg(msg: Any) -> JointTrajectoryData:
-    """trajectory_msgs/JointTrajectory -> validated JointTrajectoryData: consistent lengths, finite values, increasing times."""
+    """trajectory_msgs/JointTrajectory -> validated JointTrajectoryData: consistent lengths,
+    finite values, strictly increasing times."""
     names = list(msg.joint_names)
     if not names:
         raise MessageError("joint_trajectory: no joint names")
@@ -205,8 +208,8 @@ def scene_object_from_msg(msg: Any) -> SceneObjectState:
 
 
 def observation_from_msg(msg: Any) -> ObservationData:
-    """bi3d_msgs/Observation -> validated ObservationData. Camera set, image size and depth checks that depend on the
-    consumer (e.g. the policy's expected cameras) are left to it."""
+    """bi3d_msgs/Observation -> validated ObservationData. Camera set, image size and depth
+    checks that depend on the consumer (e.g. the policy's expected cameras) are left to it."""
     names = [c.name for c in msg.cameras]
     if len(set(names)) != len(names):
         raise MessageError(f"observation: duplicate camera names {names}")

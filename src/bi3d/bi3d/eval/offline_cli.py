@@ -18,11 +18,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from bi3d.data.bags import find_bags
+from bi3d.data.demos import read_episode_samples
 from bi3d.eval.keypose_views import save_prediction_views
 from bi3d.eval.offline import markdown_scores, score_keypose, summarize_scores
 from bi3d.policy.loading import load_policy
-from bi3d.data.bags import find_bags
-from bi3d.data.demos import read_episode_samples
 
 
 def main(argv: list[str] | None = None) -> int:

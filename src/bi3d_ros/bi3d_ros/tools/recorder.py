@@ -16,9 +16,9 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
+from bi3d.data.bags import BagWriter
 from bi3d_msgs.msg import EpisodeStatus
 from bi3d_ros import qos, topics
-from bi3d.data.bags import BagWriter
 from bi3d_ros.episode_bags import EpisodeBags
 from bi3d_ros.params import declare_value
 from bi3d_ros.runner import message_class, run_node

@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.duration import Duration
     from rclpy.node import Node
 
-    from bi3d_ros import qos, topics
     from bi3d.data.bags import bag_topics, read_bag
+    from bi3d_ros import qos, topics
     from bi3d_ros.runner import message_class
 
     recorded = bag_topics(args.bag)
