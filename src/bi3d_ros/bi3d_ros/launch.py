@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]  # the repository (editable install)
+ROOT = Path(__file__).resolve().parents[3]  # the repository (editable install)
 RUN_NODE = ROOT / "scripts" / "run_node.sh"
 
 
