@@ -6,7 +6,6 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch import Tensor
 
@@ -165,9 +164,3 @@ class Bi3DPolicy(Policy):
         policy = cls(cfg, device, language_encoder)
         policy.load_weights(path)
         return policy
-
-
-def rotation_error_deg(q_pred: np.ndarray, q_true: np.ndarray) -> np.ndarray:
-    from bi3d.geometry import quaternion_angle
-
-    return np.degrees(quaternion_angle(q_pred, q_true))
