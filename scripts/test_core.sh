@@ -20,15 +20,23 @@ if [[ ! -x "$VENV/bin/python" || "$(cat "$VENV/.bi3d-pins" 2>/dev/null)" != "$pi
   log "creating the bare environment $VENV (first run: about a minute)"
   rm -rf "$VENV"
   "$PYTHON" -m venv "$VENV"
+  deps="$(mktemp -d)"
+  cp -rL "$ROOT/src/bi3d" "$deps/bi3d"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "$ROOT/src/bi3d[policy,test]" -c "$ROOT/constraints.txt"
+    "$deps/bi3d[policy,test]" -c "$ROOT/constraints.txt"
+  rm -rf "$deps"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
     -r "$ROOT/requirements-nodeps.txt"
   echo "$pins" > "$VENV/.bi3d-pins"
 fi
 log "installing the core from src/bi3d"
+# From a copy with links resolved (the shipped bi3d_msgs definitions link to msgs/), so the
+# build leaves nothing in the work tree.
+stage="$(mktemp -d)"
+trap 'rm -rf "$stage"' EXIT
+cp -rL "$ROOT/src/bi3d" "$stage/bi3d"
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
-  --force-reinstall "$ROOT/src/bi3d"
+  --force-reinstall "$stage/bi3d"
 
 ros_wheels="$("$VENV/bin/python" -m pip list --format=freeze 2>/dev/null \
   | grep -iE '^(ros-|rclpy|bi3d-ros|bi3d_ros)' || true)"

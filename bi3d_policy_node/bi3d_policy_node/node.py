@@ -1,8 +1,9 @@
 """bi3d_policy_node: Observation in, BimanualKeypose answering it out.
 
-A lifecycle node: ``configure`` loads the checkpoint (any bi3d policy: Bi3D Diffuser Actor
-or PerAct2), ``activate`` starts answering observations. With ``autostart`` (default) it
-configures and activates itself at start, as a lifecycle manager would. A missing or bad
+A lifecycle node: ``configure`` loads the checkpoint (any policy registered in
+``bi3d.policy.loading``; today Bi3D Diffuser Actor), ``activate`` starts answering
+observations. With ``autostart`` (default) it configures and activates itself at start, as
+a lifecycle manager would. A missing or bad
 checkpoint leaves it unconfigured with the error on ``policy_status``; it keeps running,
 so fixing the ``checkpoint`` parameter and triggering configure again recovers it.
 """

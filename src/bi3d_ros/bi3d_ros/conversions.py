@@ -18,6 +18,7 @@ from shape_msgs.msg import SolidPrimitive
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from bi3d import types
 from bi3d.data.decode import (  # noqa: F401  (re-exported: the nodes' decoders)
     MessageError,
     camera_from_msg,
@@ -32,15 +33,6 @@ from bi3d.data.decode import (  # noqa: F401  (re-exported: the nodes' decoders)
     scene_object_from_msg,
     time_from_msg,
     trajectory_from_msg,
-)
-from bi3d.types import (
-    BimanualKeyposeData,
-    CameraFrame,
-    JointStateData,
-    JointTrajectoryData,
-    ObservationData,
-    Pose,
-    SceneObjectState,
 )
 from bi3d_msgs.msg import (
     BimanualKeypose,
@@ -74,7 +66,7 @@ def header(seconds: float, frame_id: str = WORLD_FRAME) -> Header:
 # --- poses --------------------------------------------------------------------------
 
 
-def pose_to_msg(pose: Pose) -> PoseMsg:
+def pose_to_msg(pose: types.Pose) -> PoseMsg:
     p, q = pose.position, pose.orientation_xyzw
     return PoseMsg(
         position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
@@ -120,7 +112,7 @@ def camera_info_to_msg(intrinsics: np.ndarray, width: int, height: int, stamp: f
     )
 
 
-def camera_to_msg(frame: CameraFrame, stamp: float) -> CameraView:
+def camera_to_msg(frame: types.CameraFrame, stamp: float) -> CameraView:
     frame_id = f"{frame.name}_optical"
     h, w = frame.depth.shape
     return CameraView(
@@ -135,7 +127,7 @@ def camera_to_msg(frame: CameraFrame, stamp: float) -> CameraView:
 # --- joints -------------------------------------------------------------------------
 
 
-def joint_state_to_msg(state: JointStateData, stamp: float) -> JointState:
+def joint_state_to_msg(state: types.JointStateData, stamp: float) -> JointState:
     velocities = [] if state.velocities is None else [float(v) for v in state.velocities]
     return JointState(
         header=header(stamp, ""), name=list(state.names),
@@ -143,7 +135,7 @@ def joint_state_to_msg(state: JointStateData, stamp: float) -> JointState:
     )
 
 
-def trajectory_to_msg(traj: JointTrajectoryData, stamp: float) -> JointTrajectory:
+def trajectory_to_msg(traj: types.JointTrajectoryData, stamp: float) -> JointTrajectory:
     points = []
     for i, t in enumerate(traj.times):
         point = JointTrajectoryPoint(
@@ -161,7 +153,7 @@ def trajectory_to_msg(traj: JointTrajectoryData, stamp: float) -> JointTrajector
 # --- scene objects ------------------------------------------------------------------
 
 
-def scene_object_to_msg(obj: SceneObjectState) -> SceneObject:
+def scene_object_to_msg(obj: types.SceneObjectState) -> SceneObject:
     return SceneObject(
         name=obj.name,
         pose=pose_to_msg(obj.pose),
@@ -177,7 +169,7 @@ def scene_object_to_msg(obj: SceneObjectState) -> SceneObject:
 # --- observation and keypose ---------------------------------------------------------
 
 
-def observation_to_msg(obs: ObservationData) -> Observation:
+def observation_to_msg(obs: types.ObservationData) -> Observation:
     return Observation(
         header=header(obs.stamp),
         episode_id=obs.episode_id,
@@ -195,7 +187,7 @@ def observation_to_msg(obs: ObservationData) -> Observation:
     )
 
 
-def keypose_to_msg(keypose: BimanualKeyposeData) -> BimanualKeypose:
+def keypose_to_msg(keypose: types.BimanualKeyposeData) -> BimanualKeypose:
     return BimanualKeypose(
         header=header(keypose.stamp),
         episode_id=keypose.episode_id,
