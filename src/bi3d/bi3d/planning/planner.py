@@ -16,11 +16,11 @@ from __future__ import annotations
 import time
 import traceback
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import numpy as np
 
 from bi3d import robot
+from bi3d.codes import PlanStatusCode  # shared with the nodes and the evaluator
 from bi3d.planning.collision_world import CLOSED_MARGIN, CollisionWorld
 from bi3d.planning.config import PlannerConfig
 from bi3d.planning.ik import IKFailure, IKSolution, PandaIK
@@ -42,19 +42,6 @@ UPPER14 = np.concatenate([robot.JOINT_UPPER, robot.JOINT_UPPER])
 # this they are rejected as invalid input.
 START_LIMIT_SLACK = 0.01  # rad
 FINGER_CHANGE = 1e-3  # m: a smaller finger change needs no gripper phase
-
-
-class PlanStatusCode(IntEnum):
-    """Values equal bi3d_msgs/PlanStatus error-code constants."""
-
-    NONE = 0
-    INVALID_INPUT = 1
-    IK_FAILED = 2
-    GOAL_IN_COLLISION = 3
-    START_IN_COLLISION = 4
-    NO_PATH = 5
-    NO_JOINT_STATE = 6
-    UNKNOWN = 99
 
 
 @dataclass

@@ -1,0 +1,172 @@
+"""Status and failure codes of the whole stack as IntEnums, ROS-free.
+
+The values equal the bi3d_msgs constants (tests/unit/test_codes.py checks them against the
+shipped .msg files), so a node converts a code with ``int()`` one way and ``to_code()`` the
+other, and no one learns *why* something failed by parsing text: the text is for people.
+
+- ``EpisodeState`` / ``EpisodeErrorCode``: EpisodeStatus ``STATE_*`` / error codes (sim)
+- ``PlanStatusCode``: PlanStatus error codes (planner)
+- ``PolicyState`` / ``PolicyErrorCode``: PolicyStatus ``STATE_*`` / error codes (policy)
+- ``EvaluatorErrorCode``: what the evaluator itself detects (it publishes no status)
+
+A ``Failure`` is one failed episode's cause as a value: the ``Stage`` that failed, the code
+as that stage's enum, and the human text.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum, StrEnum
+from typing import Any, TypeVar
+
+
+class EpisodeState(IntEnum):
+    """bi3d_msgs/EpisodeStatus ``STATE_*`` (the member name without the prefix)."""
+
+    IDLE = 0
+    RUNNING = 1
+    SUCCESS = 2
+    STEP_LIMIT = 3
+    ERROR = 4
+
+    @property
+    def ended(self) -> bool:
+        """No more steps follow (success, step limit or error)."""
+        return self in ENDED_STATES
+
+
+ENDED_STATES = frozenset({EpisodeState.SUCCESS, EpisodeState.STEP_LIMIT, EpisodeState.ERROR})
+
+
+class EpisodeErrorCode(IntEnum):
+    """bi3d_msgs/EpisodeStatus error codes: the sim bridge's verdict on its latest request."""
+
+    NONE = 0
+    INVALID_TRAJECTORY = 1
+    UNKNOWN_TASK = 2
+    EXECUTION_FAILED = 3
+    UPSTREAM_FAILURE = 4  # the policy or planner failed the step; their status says how
+    STEP_TIMEOUT = 5
+    UNKNOWN = 99
+
+
+class PlanStatusCode(IntEnum):
+    """bi3d_msgs/PlanStatus error codes."""
+
+    NONE = 0
+    INVALID_INPUT = 1
+    IK_FAILED = 2
+    GOAL_IN_COLLISION = 3
+    START_IN_COLLISION = 4
+    NO_PATH = 5
+    NO_JOINT_STATE = 6
+    UNKNOWN = 99
+
+
+class PolicyState(IntEnum):
+    """bi3d_msgs/PolicyStatus ``STATE_*`` (the member name without the prefix)."""
+
+    UNCONFIGURED = 0
+    READY = 1
+    ERROR = 2
+
+
+class PolicyErrorCode(IntEnum):
+    """bi3d_msgs/PolicyStatus error codes."""
+
+    NONE = 0
+    BAD_OBSERVATION = 1
+    MISSING_CHECKPOINT = 2
+    INVALID_CHECKPOINT = 3
+    INFERENCE_FAILED = 4
+    UNKNOWN = 99
+
+
+class EvaluatorErrorCode(IntEnum):
+    """Failures only the evaluator sees; in no message, as the evaluator publishes nothing."""
+
+    NONE = 0
+    RESET_FAILED = 1  # reset_episode refused the request (unknown task or variation)
+    RESET_TIMEOUT = 2  # reset_episode did not answer
+    EPISODE_TIMEOUT = 3  # the episode did not end within the evaluator's timeout
+    UNKNOWN = 99
+
+
+class Stage(StrEnum):
+    """The part of the loop a failure comes from."""
+
+    POLICY = "policy"
+    PLANNER = "planner"
+    SIM = "sim"
+    EVALUATOR = "evaluator"
+
+
+# Each stage reports in its own enum, so a code's type names its stage.
+STAGE_CODES: dict[Stage, type[IntEnum]] = {
+    Stage.POLICY: PolicyErrorCode,
+    Stage.PLANNER: PlanStatusCode,
+    Stage.SIM: EpisodeErrorCode,
+    Stage.EVALUATOR: EvaluatorErrorCode,
+}
+CODE_STAGES: dict[type[IntEnum], Stage] = {enum: stage for stage, enum in STAGE_CODES.items()}
+
+FailureCode = PolicyErrorCode | PlanStatusCode | EpisodeErrorCode | EvaluatorErrorCode
+E = TypeVar("E", bound=IntEnum)
+
+
+def to_code(enum: type[E], value: int) -> E:
+    """``enum(value)``; a value this build does not know (a newer sender) becomes the enum's
+    ``UNKNOWN``, so a status is never dropped over its code."""
+    try:
+        return enum(value)
+    except ValueError:
+        return enum["UNKNOWN"]
+
+
+def name_of(enum: type[IntEnum], value: int, default: str = "?") -> str:
+    """The member name of ``value`` for people and metadata; ``default`` when unknown."""
+    try:
+        return enum(value).name
+    except ValueError:
+        return default
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why an episode failed: which stage, its code (that stage's enum) and the human text."""
+
+    stage: Stage
+    code: FailureCode
+    text: str = ""
+
+    def __post_init__(self) -> None:
+        # Strict on purpose: a code of the wrong enum or NONE means a cause got lost on the way.
+        expected = STAGE_CODES[Stage(self.stage)]
+        if type(self.code) is not expected:
+            raise TypeError(f"a {self.stage} failure takes a {expected.__name__}, "
+                            f"not {self.code!r}")
+        if self.code == 0:
+            raise ValueError(f"{expected.__name__}.NONE is not a failure")
+        object.__setattr__(self, "stage", Stage(self.stage))
+
+    @classmethod
+    def of(cls, code: FailureCode, text: str = "") -> Failure:
+        """The failure of the stage whose enum ``code`` belongs to."""
+        if type(code) not in CODE_STAGES:
+            raise TypeError(f"{code!r} is no stage's code: give one of "
+                            f"{[e.__name__ for e in CODE_STAGES]}")
+        return cls(CODE_STAGES[type(code)], code, text)
+
+    @property
+    def label(self) -> str:
+        """``stage:CODE``, e.g. ``planner:IK_FAILED``: what reports count and print."""
+        return f"{self.stage.value}:{self.code.name}"
+
+    def to_dict(self) -> dict[str, str]:
+        """JSON form with readable names: ``{"stage": "planner", "code": "IK_FAILED", ...}``."""
+        return {"stage": self.stage.value, "code": self.code.name, "text": self.text}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Failure:
+        stage = Stage(data["stage"])
+        return cls(stage, STAGE_CODES[stage][data["code"]], data.get("text", ""))
