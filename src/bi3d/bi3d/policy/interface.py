@@ -14,13 +14,19 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from bi3d.codes import PolicyErrorCode
 from bi3d.types import BimanualKeyposeData, ObservationData
 
 CHECKPOINT_FORMAT = 1
 
 
 class CheckpointError(RuntimeError):
-    """A checkpoint cannot be used; the message says what is wrong."""
+    """A checkpoint cannot be used: ``code`` says which way (the PolicyStatus code a policy
+    server reports), the message says what is wrong for people."""
+
+    def __init__(self, message: str, *, code: PolicyErrorCode) -> None:
+        super().__init__(message)
+        self.code = PolicyErrorCode(code)
 
 
 class Policy(ABC):
@@ -70,17 +76,23 @@ def load_checkpoint(path: str | Path, policy_name: str | None = None) -> dict[st
     """Load with ``weights_only=True``; check format and (optionally) the policy name."""
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist")
+        raise CheckpointError(f"checkpoint {path} does not exist",
+                              code=PolicyErrorCode.MISSING_CHECKPOINT)
+    invalid = PolicyErrorCode.INVALID_CHECKPOINT  # every other problem: the file is there
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupted, or holds non-tensor objects
-        raise CheckpointError(f"checkpoint {path} cannot be loaded safely: {exc}") from exc
+        raise CheckpointError(f"checkpoint {path} cannot be loaded safely: {exc}",
+                              code=invalid) from exc
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(
-            f"{path} is not a bi3d policy checkpoint (format {CHECKPOINT_FORMAT} expected)"
+            f"{path} is not a bi3d policy checkpoint (format {CHECKPOINT_FORMAT} expected)",
+            code=invalid,
         )
     if policy_name is not None and ckpt.get("policy") != policy_name:
-        raise CheckpointError(f"{path} holds a {ckpt.get('policy')!r} policy, not {policy_name!r}")
+        raise CheckpointError(
+            f"{path} holds a {ckpt.get('policy')!r} policy, not {policy_name!r}", code=invalid
+        )
     return ckpt
 
 

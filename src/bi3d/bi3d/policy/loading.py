@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from bi3d.codes import PolicyErrorCode
 from bi3d.policy.interface import CheckpointError, Policy, load_checkpoint
 
 
@@ -25,7 +26,8 @@ def load_policy(path: str | Path, device: str = "cpu") -> Policy:
     loader = LOADERS.get(name)
     if loader is None:
         raise CheckpointError(
-            f"{path} holds a {name!r} policy; this build can load {sorted(LOADERS)}"
+            f"{path} holds a {name!r} policy; this build can load {sorted(LOADERS)}",
+            code=PolicyErrorCode.INVALID_CHECKPOINT,
         )
     return loader(path, device)
 

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from bi3d.codes import PolicyErrorCode
 from bi3d.geometry import rotation_6d_to_quaternion
 from bi3d.policy.batching import collate, observation_tensors, to_device
 from bi3d.policy.config import PolicyConfig
@@ -131,7 +132,8 @@ class Bi3DPolicy(Policy):
             raise CheckpointError(
                 f"{path} was trained with another config; differences: "
                 + "; ".join(diffs)
-                + ". Build the policy with Bi3DPolicy.load(path) to use the checkpoint's config."
+                + ". Build the policy with Bi3DPolicy.load(path) to use the checkpoint's config.",
+                code=PolicyErrorCode.INVALID_CHECKPOINT,
             )
         state = ckpt["state_dict"]
         if (
@@ -141,13 +143,15 @@ class Bi3DPolicy(Policy):
         ):
             raise CheckpointError(
                 f"{path} has no normalisation stats (pos_bounds): it was saved before "
-                "fit_stats() ran on the training set; retrain or call fit_stats and save again"
+                "fit_stats() ran on the training set; retrain or call fit_stats and save again",
+                code=PolicyErrorCode.INVALID_CHECKPOINT,
             )
         missing, unexpected = self.model.load_state_dict(state, strict=False)
         if missing or unexpected:
             raise CheckpointError(
                 f"{path} does not match the model: missing {missing[:5]}, "
-                f"unexpected {unexpected[:5]}"
+                f"unexpected {unexpected[:5]}",
+                code=PolicyErrorCode.INVALID_CHECKPOINT,
             )
         return ckpt["extra"]
 
