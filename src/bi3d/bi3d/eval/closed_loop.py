@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from bi3d import robot
-from bi3d.eval.episode import Episode, EpisodeState
+from bi3d.codes import EpisodeErrorCode, EpisodeState, Failure, PolicyErrorCode
+from bi3d.eval.episode import Episode
 from bi3d.planning import BimanualPlanner
 from bi3d.sim.env import BimanualSim
 from bi3d.sim.execution import TrajectoryError
@@ -38,14 +40,39 @@ class StageTimes:
 
 @dataclass
 class EpisodeResult:
+    """How one episode ended. ``failure`` (None unless ``state`` is ERROR) names the stage
+    and its code as values, so nobody parses ``error`` (the text) for a cause."""
+
     task: str
     variation: int
     seed: int
     success: bool
     steps: int
-    state: str
-    error: str = ""
+    state: EpisodeState
+    failure: Failure | None = None
     times: StageTimes = field(default_factory=StageTimes)
+
+    def __post_init__(self) -> None:
+        self.state = EpisodeState(self.state)
+
+    @property
+    def error(self) -> str:
+        """The failure's text for people; empty without a failure."""
+        return self.failure.text if self.failure is not None else ""
+
+    @property
+    def outcome(self) -> str:
+        """What reports count: the failure's ``stage:CODE``, else the state's name."""
+        return self.failure.label if self.failure is not None else self.state.name
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form with readable names (state and codes by name, not number)."""
+        return {
+            "task": self.task, "variation": self.variation, "seed": self.seed,
+            "success": self.success, "steps": self.steps, "state": self.state.name,
+            "failure": self.failure.to_dict() if self.failure is not None else None,
+            "times": asdict(self.times),
+        }
 
 
 def run_episode(sim: BimanualSim, planner: BimanualPlanner, policy: PolicyFn, task: str,
@@ -65,28 +92,36 @@ def run_episode(sim: BimanualSim, planner: BimanualPlanner, policy: PolicyFn, ta
         obs = sim.observation(episode.episode_id, episode.step)
         times.render += time.perf_counter() - t
         t = time.perf_counter()
-        keypose = policy(obs)
-        times.policy += time.perf_counter() - t
+        try:
+            keypose = policy(obs)
+        except Exception as err:  # as bi3d_policy_node reports it: the episode fails, not the run
+            episode.fail(PolicyErrorCode.INFERENCE_FAILED,
+                         f"policy failed at step {episode.step}: {type(err).__name__}: {err}")
+            break
+        finally:
+            times.policy += time.perf_counter() - t
         t = time.perf_counter()
         js = obs.joint_state
         result = planner.plan(js.position_of(robot.arm_joint_names()),
                               js.position_of(robot.finger_joint_names()), keypose, obs.objects)
         times.plan += time.perf_counter() - t
         if not result.ok:
-            episode.fail(f"planner failed at step {episode.step}: {result.status.name}: "
-                         f"{result.message.splitlines()[0]}")
+            first_line = result.message.splitlines()[0] if result.message else ""
+            episode.fail(result.status, f"planner failed at step {episode.step}: {first_line}")
             break
         t = time.perf_counter()
         try:
             sim.execute(result.trajectory)
         except TrajectoryError as err:
-            episode.fail(f"trajectory rejected at step {episode.step}: {err}")
+            # The code sim_bridge_node reports for a trajectory it refuses to run.
+            episode.fail(EpisodeErrorCode.INVALID_TRAJECTORY,
+                         f"trajectory rejected at step {episode.step}: {err}")
             break
         finally:
             times.execute += time.perf_counter() - t
         episode.advance(sim.success())
     return EpisodeResult(task, variation, seed, episode.state == EpisodeState.SUCCESS,
-                         episode.step, episode.state.name, episode.error, times)
+                         episode.step, episode.state, episode.failure, times)
 
 
 class ExpertKeyposes:

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections import defaultdict
-from dataclasses import asdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 from bi3d.eval.closed_loop import EpisodeResult
@@ -26,7 +25,10 @@ def summarize(results: list[EpisodeResult]) -> dict:
             "success_rate": sum(r.success for r in rs) / n,
             "mean_steps": sum(r.steps for r in rs) / n,
             "seconds_per_episode": {s: sum(getattr(r.times, s) for r in rs) / n for s in STAGES},
-            "failures": {r.seed: r.error or r.state for r in rs if not r.success},
+            # seed -> "STEP_LIMIT" or the failure's "stage:CODE" (enum names, not text)
+            "failures": {r.seed: r.outcome for r in rs if not r.success},
+            "failure_counts": dict(sorted(Counter(r.outcome for r in rs
+                                                  if not r.success).items())),
         }
     rates = [t["success_rate"] for t in tasks.values()]
     return {
@@ -39,15 +41,20 @@ def summarize(results: list[EpisodeResult]) -> dict:
 def markdown_table(summary: dict, title: str) -> str:
     lines = [f"## {title}", "",
              "| task | success | episodes | mean steps | " + " | ".join(
-                 f"{s} s/ep" for s in STAGES) + " |",
-             "|---|---:|---:|---:|" + "---:|" * len(STAGES)]
+                 f"{s} s/ep" for s in STAGES) + " | failures |",
+             "|---|---:|---:|---:|" + "---:|" * len(STAGES) + "---|"]
     for task, t in summary["tasks"].items():
         secs = " | ".join(f"{t['seconds_per_episode'][s]:.2f}" for s in STAGES)
         lines.append(f"| {task} | {100 * t['success_rate']:.0f}% | {t['episodes']} | "
-                     f"{t['mean_steps']:.1f} | {secs} |")
+                     f"{t['mean_steps']:.1f} | {secs} | {_counts(t['failure_counts'])} |")
     lines.append(f"| **average** | **{100 * summary['average_success_rate']:.1f}%** | "
-                 f"{summary['episodes']} | | " + " | " * (len(STAGES) - 1) + " |")
+                 f"{summary['episodes']} | | " + " | " * (len(STAGES) - 1) + " | |")
     return "\n".join(lines) + "\n"
+
+
+def _counts(counts: dict[str, int]) -> str:
+    """``planner:IK_FAILED 2, STEP_LIMIT 1``; ``-`` without failures."""
+    return ", ".join(f"{k} {n}" for k, n in counts.items()) or "-"
 
 
 def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
@@ -63,7 +70,7 @@ def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
     summary = summarize(results)
     (out / "results.json").write_text(json.dumps(
         {"title": title, "command": command, "summary": summary,
-         "episodes": [asdict(r) for r in results]}, indent=2))
+         "episodes": [r.to_dict() for r in results]}, indent=2))
     text = markdown_table(summary, title)
     if command:
         text = f"{text}\nProduced by:\n\n```bash\n{command}\n```\n"
