@@ -14,6 +14,7 @@ import time
 import torch
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
+from bi3d.codes import PolicyErrorCode, PolicyState
 from bi3d.policy.interface import CheckpointError, Policy
 from bi3d.policy.loading import load_policy, policy_inputs
 from bi3d.policy.observation_check import observation_problems
@@ -37,21 +38,23 @@ class PolicyNode(LifecycleNode):
         self._policy: Policy | None = None
         self._checkpoint = ""
         # Why the last configure failed, repeated to every observation until fixed.
-        self._load_error = (PolicyStatus.MISSING_CHECKPOINT,
-                            "no policy loaded: set 'checkpoint' and configure the node")
+        self._load_error: tuple[PolicyErrorCode, str] = (
+            PolicyErrorCode.MISSING_CHECKPOINT,
+            "no policy loaded: set 'checkpoint' and configure the node")
         self._active = False
         self._status_pub = self.create_publisher(PolicyStatus, topics.POLICY_STATUS, qos.STATUS)
         self._keypose_pub = self.create_publisher(BimanualKeypose, topics.KEYPOSE, qos.COMMAND)
         self.create_subscription(Observation, topics.OBSERVATION, self._on_observation,
                                  qos.OBSERVATION)
-        self._report(PolicyStatus.STATE_UNCONFIGURED, PolicyStatus.NONE, "starting")
+        self._report(PolicyState.UNCONFIGURED, PolicyErrorCode.NONE, "starting")
         if autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
             self.trigger_activate()
 
     # --- lifecycle ----------------------------------------------------------------
-    def _configure_failed(self, code: int, text: str, path: str) -> TransitionCallbackReturn:
+    def _configure_failed(self, code: PolicyErrorCode, text: str,
+                          path: str) -> TransitionCallbackReturn:
         self._load_error = (code, text)
-        self._report(PolicyStatus.STATE_ERROR, code, text, checkpoint=path)
+        self._report(PolicyState.ERROR, code, text, checkpoint=path)
         return TransitionCallbackReturn.FAILURE
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -60,17 +63,15 @@ class PolicyNode(LifecycleNode):
         torch.set_num_threads(self.get_parameter("threads").value)
         if not path:
             return self._configure_failed(
-                PolicyStatus.MISSING_CHECKPOINT,
+                PolicyErrorCode.MISSING_CHECKPOINT,
                 "parameter 'checkpoint' is empty: give the path of a policy checkpoint", path)
         try:
             policy = load_policy(path, device)
-        except CheckpointError as err:
-            code = (PolicyStatus.MISSING_CHECKPOINT if "does not exist" in str(err)
-                    else PolicyStatus.INVALID_CHECKPOINT)
-            return self._configure_failed(code, str(err), path)
+        except CheckpointError as err:  # the loader knows missing from invalid: its code
+            return self._configure_failed(err.code, str(err), path)
         except Exception as err:  # e.g. a bad device name; rclpy would swallow it silently
             return self._configure_failed(
-                PolicyStatus.INVALID_CHECKPOINT,
+                PolicyErrorCode.INVALID_CHECKPOINT,
                 f"cannot load {path} on {device!r}: {type(err).__name__}: {err}", path)
         self._policy, self._checkpoint = policy, path
         self.get_logger().info(f"loaded {policy.name} from {path}")
@@ -79,12 +80,12 @@ class PolicyNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._active = True
         self._policy.reset()
-        self._report(PolicyStatus.STATE_READY, PolicyStatus.NONE, "ready")
+        self._report(PolicyState.READY, PolicyErrorCode.NONE, "ready")
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._active = False
-        self._report(PolicyStatus.STATE_UNCONFIGURED, PolicyStatus.NONE, "deactivated")
+        self._report(PolicyState.UNCONFIGURED, PolicyErrorCode.NONE, "deactivated")
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -92,32 +93,33 @@ class PolicyNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     # --- serving ------------------------------------------------------------------
-    def _report(self, state: int, code: int, text: str, episode_id: str = "", step: int = 0,
+    def _report(self, state: PolicyState, code: PolicyErrorCode, text: str,
+                episode_id: str = "", step: int = 0,
                 inference_time: float = 0.0, checkpoint: str | None = None) -> None:
         name = self._policy.name if self._policy is not None else ""
         self._status_pub.publish(conv.policy_status_to_msg(
             state, code, text, self.get_clock().now().nanoseconds * 1e-9, name,
             self._checkpoint if checkpoint is None else checkpoint, episode_id, step,
             inference_time))
-        if code != PolicyStatus.NONE:
-            self.get_logger().error(text)
+        if code != PolicyErrorCode.NONE:
+            self.get_logger().error(f"{code.name}: {text}")
 
     def _on_observation(self, msg: Observation) -> None:
         episode, step = msg.episode_id, msg.step
         if not self._active or self._policy is None:
             code, text = self._load_error
-            self._report(PolicyStatus.STATE_ERROR, code, text, episode, step)
+            self._report(PolicyState.ERROR, code, text, episode, step)
             return
         try:
             obs = conv.observation_from_msg(msg)
         except conv.MessageError as err:
-            self._report(PolicyStatus.STATE_READY, PolicyStatus.BAD_OBSERVATION, str(err),
+            self._report(PolicyState.READY, PolicyErrorCode.BAD_OBSERVATION, str(err),
                          episode, step)
             return
         cameras, size = policy_inputs(self._policy)
         problems = observation_problems(obs, cameras, size)
         if problems:
-            self._report(PolicyStatus.STATE_READY, PolicyStatus.BAD_OBSERVATION,
+            self._report(PolicyState.READY, PolicyErrorCode.BAD_OBSERVATION,
                          "; ".join(problems), episode, step)
             return
         if obs.step == 0:
@@ -126,13 +128,13 @@ class PolicyNode(LifecycleNode):
         try:
             keypose = self._policy.predict(obs)
         except Exception as err:  # a model failure must not take the server down
-            self._report(PolicyStatus.STATE_READY, PolicyStatus.INFERENCE_FAILED,
+            self._report(PolicyState.READY, PolicyErrorCode.INFERENCE_FAILED,
                          f"{type(err).__name__}: {err}", episode, step)
             return
         elapsed = time.perf_counter() - started
         keypose.stamp = self.get_clock().now().nanoseconds * 1e-9
         self._keypose_pub.publish(conv.keypose_to_msg(keypose))
-        self._report(PolicyStatus.STATE_READY, PolicyStatus.NONE, "ok", episode, step, elapsed)
+        self._report(PolicyState.READY, PolicyErrorCode.NONE, "ok", episode, step, elapsed)
 
 
 def main() -> int:

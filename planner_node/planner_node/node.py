@@ -93,12 +93,12 @@ class PlannerNode(Node):
                 self.get_logger().info(f"dropping keypose {pending[0].episode_id}/"
                                        f"{pending[0].step}: not for the latest observation")
 
-    def _report(self, code: int, text: str, episode_id: str, step: int,
+    def _report(self, code: PlanStatusCode, text: str, episode_id: str, step: int,
                 planning_time: float = 0.0, duration: float = 0.0) -> None:
         self._status_pub.publish(conv.plan_status_to_msg(
             code, text, episode_id, step, self._now(), planning_time, duration))
-        if code != PlanStatus.NONE:
-            self.get_logger().error(f"plan for {episode_id}/{step} failed ({code}): {text}")
+        if code != PlanStatusCode.NONE:
+            self.get_logger().error(f"plan for {episode_id}/{step} failed ({code.name}): {text}")
 
     def _on_keypose(self, msg: BimanualKeypose) -> None:
         """Plan a keypose against the observation it answers: with observations coming in,
@@ -118,27 +118,27 @@ class PlannerNode(Node):
         try:
             keypose = conv.keypose_from_msg(msg)
         except conv.MessageError as err:
-            self._report(PlanStatus.INVALID_INPUT, str(err), msg.episode_id, msg.step)
+            self._report(PlanStatusCode.INVALID_INPUT, str(err), msg.episode_id, msg.step)
             return
         if self._joint_state is None:
-            self._report(PlanStatus.NO_JOINT_STATE, "no joint state received yet",
+            self._report(PlanStatusCode.NO_JOINT_STATE, "no joint state received yet",
                          msg.episode_id, msg.step)
             return
         try:
             arms = self._joint_state.position_of(robot.arm_joint_names())
             fingers = self._joint_state.position_of(robot.finger_joint_names())
         except KeyError as err:
-            self._report(PlanStatus.NO_JOINT_STATE, str(err), msg.episode_id, msg.step)
+            self._report(PlanStatusCode.NO_JOINT_STATE, str(err), msg.episode_id, msg.step)
             return
         result = self._planner.plan(arms, fingers, keypose, self._objects)
         elapsed = time.perf_counter() - started
         if result.status != PlanStatusCode.NONE:
-            self._report(int(result.status), result.message, msg.episode_id, msg.step, elapsed)
+            self._report(result.status, result.message, msg.episode_id, msg.step, elapsed)
             return
         # Stamped with the keypose's arrival: the sim refuses a trajectory stamped before
         # the observation it is waiting on (planned from an older state).
         self._trajectory_pub.publish(conv.trajectory_to_msg(result.trajectory, received))
-        self._report(PlanStatus.NONE, "ok" + (" (direct)" if result.direct else ""),
+        self._report(PlanStatusCode.NONE, "ok" + (" (direct)" if result.direct else ""),
                      msg.episode_id, msg.step, elapsed, result.duration)
 
     def close(self) -> None:

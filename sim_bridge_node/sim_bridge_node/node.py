@@ -15,7 +15,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from bi3d.eval.episode import Episode, EpisodeState
+from bi3d.codes import (
+    EpisodeErrorCode,
+    EpisodeState,
+    PlanStatusCode,
+    PolicyErrorCode,
+    Stage,
+    to_code,
+)
+from bi3d.eval.episode import Episode
 from bi3d.sim.config import RENDERERS, CameraConfig, SceneConfig
 from bi3d.sim.env import BimanualSim
 from bi3d.sim.execution import TrajectoryError, execute_trajectory
@@ -83,7 +91,7 @@ class SimBridgeNode(Node):
         self._observed_at = 0  # ROS time (ns) the current observation went out
         self.create_timer(1.0, self._check_step_timeout)
         self._render_time = self._execute_time = 0.0
-        self._publish_status(EpisodeStatus.NONE, "idle: call reset_episode")
+        self._publish_status(EpisodeErrorCode.NONE, "idle: call reset_episode")
         self.get_logger().info(f"sim bridge ready: {len(self._tasks)} tasks, {image_size} px")
 
     # --- publishing ---------------------------------------------------------------
@@ -91,13 +99,13 @@ class SimBridgeNode(Node):
         scene = self._sim.scene
         return scene.frame * scene.config.frame_dt
 
-    def _publish_status(self, code: int, text: str) -> None:
+    def _publish_status(self, code: EpisodeErrorCode, text: str) -> None:
         ep = self._episode
         self._status_pub.publish(conv.episode_status_to_msg(
             ep.episode_id, ep.task, ep.variation, ep.seed, ep.step, ep.step_limit,
-            int(ep.state), code, text, self._sim_time(), self._render_time, self._execute_time))
-        if code != EpisodeStatus.NONE:
-            self.get_logger().error(text)
+            ep.state, code, text, self._sim_time(), self._render_time, self._execute_time))
+        if code != EpisodeErrorCode.NONE:
+            self.get_logger().error(f"{code.name}: {text}")
 
     def _publish_joint_state(self) -> None:
         self._joint_pub.publish(conv.joint_state_to_msg(self._sim.scene.joint_state(),
@@ -133,14 +141,14 @@ class SimBridgeNode(Node):
             response.success = False
             response.message = (f"unknown task {request.task!r}; this bridge serves "
                                 f"{self._tasks}")
-            self._publish_status(EpisodeStatus.UNKNOWN_TASK, response.message)
+            self._publish_status(EpisodeErrorCode.UNKNOWN_TASK, response.message)
             return response
         seed = request.seed or self._default_seed
         try:
             instruction = self._sim.reset(request.task, request.variation, seed)
         except ValueError as err:  # unknown variation: the text names the valid range
             response.success, response.message = False, str(err)
-            self._publish_status(EpisodeStatus.UNKNOWN_TASK, str(err))
+            self._publish_status(EpisodeErrorCode.UNKNOWN_TASK, str(err))
             return response
         self._resets += 1
         self._episode.start(request.task, request.variation, seed, instruction, self._resets)
@@ -149,20 +157,20 @@ class SimBridgeNode(Node):
         self.get_logger().info(f"episode {self._episode.episode_id}: {instruction!r}")
         self._execute_time = 0.0
         obs = self._render_observation()
-        self._publish_status(EpisodeStatus.NONE, "running")
+        self._publish_status(EpisodeErrorCode.NONE, "running")
         self._publish_observation(obs)
         return response
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         if not self._episode.running:
-            self._publish_status(EpisodeStatus.INVALID_TRAJECTORY,
+            self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
                                  "trajectory rejected: no running episode; call reset_episode")
             return
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if 0 < stamp < self._observed_at:
             # Planned before the observation it would act on: a late answer to an earlier
             # step or episode (JointTrajectory carries no episode id). Not executed.
-            self._publish_status(EpisodeStatus.INVALID_TRAJECTORY,
+            self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
                                  "trajectory rejected: stamped before the current observation "
                                  "(a stale plan for an earlier step)")
             return
@@ -172,19 +180,20 @@ class SimBridgeNode(Node):
             self._execute_time = time.perf_counter() - started
         except (conv.MessageError, TrajectoryError) as err:
             # Nothing moved: the episode goes on and waits for a valid trajectory.
-            self._publish_status(EpisodeStatus.INVALID_TRAJECTORY, f"trajectory rejected: {err}")
+            self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
+                                 f"trajectory rejected: {err}")
             return
         state = self._episode.advance(self._sim.success())
         if state == EpisodeState.RUNNING:
             obs = self._render_observation()
-            self._publish_status(EpisodeStatus.NONE, "running")
+            self._publish_status(EpisodeErrorCode.NONE, "running")
             self._publish_observation(obs)
         elif state == EpisodeState.SUCCESS:
             self._publish_joint_state()
-            self._publish_status(EpisodeStatus.NONE, "task solved")
+            self._publish_status(EpisodeErrorCode.NONE, "task solved")
         else:
             self._publish_joint_state()
-            self._publish_status(EpisodeStatus.NONE,
+            self._publish_status(EpisodeErrorCode.NONE,
                                  f"step limit of {self._episode.step_limit} reached")
 
     def _check_step_timeout(self) -> None:
@@ -194,23 +203,29 @@ class SimBridgeNode(Node):
         if waited > self._step_timeout:
             text = (f"no valid trajectory {waited:.0f} s after observation {self._episode.step}"
                     " (is the policy or planner running?)")
-            self._episode.fail(text)
-            self._publish_status(EpisodeStatus.STEP_TIMEOUT, text)
+            self._episode.fail(EpisodeErrorCode.STEP_TIMEOUT, text)
+            self._publish_status(self._episode.error_code, text)
 
-    def _upstream_failure(self, who: str, episode_id: str, step: int, text: str) -> None:
+    def _upstream_failure(self, code: PlanStatusCode | PolicyErrorCode, episode_id: str,
+                          step: int, text: str) -> None:
         ep = self._episode
         if not ep.running or episode_id != ep.episode_id or step != ep.step:
             return  # not about the step this episode is waiting on
-        ep.fail(f"{who} failed: {text}")
-        self._publish_status(EpisodeStatus.UPSTREAM_FAILURE, f"{who} failed: {text}")
+        # The episode keeps the upstream code; EpisodeStatus can only say UPSTREAM_FAILURE,
+        # and the evaluator reads the code from the failing stage's own status.
+        who = Stage.PLANNER if isinstance(code, PlanStatusCode) else Stage.POLICY
+        ep.fail(code, f"{who} failed: {text}")
+        self._publish_status(ep.error_code, ep.error)
 
     def _on_plan_status(self, msg: PlanStatus) -> None:
-        if msg.error_code != PlanStatus.NONE:
-            self._upstream_failure("planner", msg.episode_id, msg.step, msg.error_msg)
+        code = to_code(PlanStatusCode, msg.error_code)
+        if code != PlanStatusCode.NONE:
+            self._upstream_failure(code, msg.episode_id, msg.step, msg.error_msg)
 
     def _on_policy_status(self, msg: PolicyStatus) -> None:
-        if msg.error_code != PolicyStatus.NONE:
-            self._upstream_failure("policy", msg.episode_id, msg.step, msg.error_msg)
+        code = to_code(PolicyErrorCode, msg.error_code)
+        if code != PolicyErrorCode.NONE:
+            self._upstream_failure(code, msg.episode_id, msg.step, msg.error_msg)
 
     def close(self) -> None:
         self._sim.close()
