@@ -2,7 +2,9 @@
 
 ``StackClient`` is the evaluator's view of the stack: it resets episodes through the
 ``reset_episode`` service and follows ``episode_status``, ``policy_status`` and
-``plan_status`` until each episode ends, adding up the time every stage reports.
+``plan_status`` until each episode ends, adding up the time every stage reports. An
+episode the sim ends with UPSTREAM_FAILURE is attributed to the policy or planner status
+that failed the same (episode_id, step), with that stage's code.
 """
 
 from __future__ import annotations
@@ -13,13 +15,26 @@ from collections import defaultdict
 
 from rclpy.node import Node
 
+from bi3d.codes import (
+    ENDED_STATES,
+    EpisodeErrorCode,
+    EpisodeState,
+    EvaluatorErrorCode,
+    Failure,
+    PlanStatusCode,
+    PolicyErrorCode,
+    PolicyState,
+    Stage,
+    to_code,
+)
 from bi3d.eval.closed_loop import EpisodeResult, StageTimes
 from bi3d_msgs.msg import EpisodeStatus, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import qos, topics
 
-_STATE_NAMES = {EpisodeStatus.STATE_SUCCESS: "SUCCESS", EpisodeStatus.STATE_STEP_LIMIT:
-                "STEP_LIMIT", EpisodeStatus.STATE_ERROR: "ERROR"}
+# How long to wait for the failing stage's status once the sim reports UPSTREAM_FAILURE:
+# the sim reacted to that status, but topics from different publishers are not ordered.
+UPSTREAM_STATUS_WAIT = 2.0  # s
 
 
 class StackClient(Node):
@@ -32,6 +47,9 @@ class StackClient(Node):
         self._episode_statuses: dict[str, list[EpisodeStatus]] = defaultdict(list)
         self._policy_times: dict[str, dict[int, float]] = defaultdict(dict)
         self._plan_times: dict[str, dict[int, float]] = defaultdict(dict)
+        # Failures the policy and planner reported, by the (episode_id, step) they answer,
+        # in arrival order: what an UPSTREAM_FAILURE from the sim is attributed to.
+        self._upstream: dict[tuple[str, int], list[Failure]] = defaultdict(list)
         self._policy_state: PolicyStatus | None = None
         self._reset = self.create_client(ResetEpisode, topics.RESET_EPISODE)
         self.create_subscription(EpisodeStatus, topics.EPISODE_STATUS, self._on_episode,
@@ -46,13 +64,21 @@ class StackClient(Node):
             self._episode_statuses[msg.episode_id].append(msg)
 
     def _on_policy(self, msg: PolicyStatus) -> None:
+        code = to_code(PolicyErrorCode, msg.error_code)
         with self._lock:
             self._policy_state = msg
             self._policy_times[msg.episode_id][msg.step] = msg.inference_time
+            if code != PolicyErrorCode.NONE and msg.episode_id:
+                self._upstream[(msg.episode_id, msg.step)].append(
+                    Failure(Stage.POLICY, code, msg.error_msg))
 
     def _on_plan(self, msg: PlanStatus) -> None:
+        code = to_code(PlanStatusCode, msg.error_code)
         with self._lock:
             self._plan_times[msg.episode_id][msg.step] = msg.planning_time
+            if code != PlanStatusCode.NONE:
+                self._upstream[(msg.episode_id, msg.step)].append(
+                    Failure(Stage.PLANNER, code, msg.error_msg))
 
     # (node, topic) subscriptions an episode needs; the recorder's are optional.
     _WIRING = (("policy", topics.OBSERVATION), ("planner", topics.KEYPOSE),
@@ -71,22 +97,28 @@ class StackClient(Node):
             pairs += [("recorder", t) for t in self._RECORDED]
         return [f"{n}<-{t}" for n, t in pairs if not self._subscribed(n, t)]
 
+    def wait_for_reset(self, timeout: float) -> None:
+        """Until the sim bridge serves reset_episode: a request sent before it is discovered
+        can be lost."""
+        if not self._reset.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"no reset_episode service after {timeout} s: is the sim "
+                               "bridge running (and on this ROS_DOMAIN_ID)?")
+
     def wait_for_stack(self, timeout: float, require_recorder: bool = False) -> None:
         """Until the sim serves resets, the policy is READY, the nodes subscribe to each
         other's topics and (with ``require_recorder``) the recorder to every episode
         topic, so the first messages of the first episode are not lost to discovery."""
         deadline = time.monotonic() + timeout
-        if not self._reset.wait_for_service(timeout_sec=timeout):
-            raise TimeoutError(f"no reset_episode service after {timeout} s: is the sim "
-                               "bridge running (and on this ROS_DOMAIN_ID)?")
+        self.wait_for_reset(timeout)
         while time.monotonic() < deadline:
             with self._lock:
                 policy = self._policy_state
             missing = self._missing_wiring(require_recorder)
-            if not missing and policy is not None and policy.state == PolicyStatus.STATE_READY:
+            if not missing and policy is not None and policy.state == PolicyState.READY:
                 return
-            if policy is not None and policy.state == PolicyStatus.STATE_ERROR:
-                raise RuntimeError(f"the policy server reports an error: {policy.error_msg}")
+            if policy is not None and policy.state == PolicyState.ERROR:
+                code = to_code(PolicyErrorCode, policy.error_code)
+                raise RuntimeError(f"the policy server reports {code.name}: {policy.error_msg}")
             time.sleep(0.1)
         raise TimeoutError(f"stack not ready after {timeout} s: policy status "
                            f"{None if policy is None else policy.error_msg!r}, "
@@ -97,9 +129,37 @@ class StackClient(Node):
         in the stack re-plans, so the episode would only wait for its step timeout."""
         with self._lock:
             ended = [s for s in self._episode_statuses.get(episode_id, [])
-                     if s.state in _STATE_NAMES
-                     or s.error_code == EpisodeStatus.INVALID_TRAJECTORY]
+                     if s.state in ENDED_STATES
+                     or s.error_code == EpisodeErrorCode.INVALID_TRAJECTORY]
         return ended[0] if ended else None
+
+    def _upstream_failure(self, episode_id: str, step: int, wait: float) -> Failure | None:
+        """The first failure the policy or planner reported for (episode_id, step), waiting
+        up to ``wait`` s for it; None if none came."""
+        deadline = time.monotonic() + wait
+        while True:
+            with self._lock:
+                failures = self._upstream.get((episode_id, step))
+                if failures:
+                    return failures[0]
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.02)
+
+    def _failure(self, final: EpisodeStatus) -> Failure | None:
+        """The cause of the episode's end as a value: the sim's code, or for UPSTREAM_FAILURE
+        the failing stage's own code and text."""
+        code = to_code(EpisodeErrorCode, final.error_code)
+        if code == EpisodeErrorCode.NONE:
+            if final.state != EpisodeState.ERROR:
+                return None  # success or step limit
+            code = EpisodeErrorCode.UNKNOWN  # an error state without a code: still a failure
+        if code == EpisodeErrorCode.UPSTREAM_FAILURE:
+            upstream = self._upstream_failure(final.episode_id, final.step,
+                                              UPSTREAM_STATUS_WAIT)
+            if upstream is not None:
+                return upstream
+        return Failure(Stage.SIM, code, final.error_msg)
 
     def _stage_times(self, episode_id: str) -> StageTimes:
         with self._lock:
@@ -109,10 +169,10 @@ class StackClient(Node):
             times = StageTimes(policy=sum(policy.values()), plan=sum(plan.values()))
         per_step: dict[int, EpisodeStatus] = {}
         for s in statuses:  # one RUNNING status per step carries that step's times
-            if s.error_code == EpisodeStatus.NONE:
+            if s.error_code == EpisodeErrorCode.NONE:
                 per_step.setdefault(s.step, s)
         times.render = sum(s.render_time for s in per_step.values()
-                           if s.state == EpisodeStatus.STATE_RUNNING)
+                           if s.state == EpisodeState.RUNNING)
         times.execute = sum(s.execute_time for s in per_step.values())
         return times
 
@@ -122,22 +182,30 @@ class StackClient(Node):
         future = self._reset.call_async(
             ResetEpisode.Request(task=task, variation=variation, seed=seed))
         deadline = time.monotonic() + timeout
+        def evaluator_failure(code: EvaluatorErrorCode, text: str,
+                              times: StageTimes | None = None) -> EpisodeResult:
+            return EpisodeResult(task, variation, seed, False, 0, EpisodeState.ERROR,
+                                 Failure(Stage.EVALUATOR, code, text), times or StageTimes())
+
         while not future.done():
             if time.monotonic() > deadline:
-                return EpisodeResult(task, variation, seed, False, 0, "ERROR",
-                                     "reset_episode did not answer")
+                return evaluator_failure(EvaluatorErrorCode.RESET_TIMEOUT,
+                                         f"reset_episode did not answer within {timeout} s")
             time.sleep(0.01)
         reply = future.result()
-        if not reply.success:
-            return EpisodeResult(task, variation, seed, False, 0, "ERROR", reply.message)
+        if not reply.success:  # the sim's reply says why in text only (unknown task, ...)
+            return evaluator_failure(EvaluatorErrorCode.RESET_FAILED, reply.message)
         final = None
         while final is None and time.monotonic() < deadline:
             time.sleep(0.02)
             final = self._final(reply.episode_id)
         times = self._stage_times(reply.episode_id)
         if final is None:
-            return EpisodeResult(task, variation, seed, False, 0, "ERROR",
-                                 f"episode did not end within {timeout} s", times)
-        return EpisodeResult(task, variation, seed, final.state == EpisodeStatus.STATE_SUCCESS,
-                             final.step, _STATE_NAMES.get(final.state, "ERROR"),
-                             final.error_msg if final.error_code else "", times)
+            return evaluator_failure(EvaluatorErrorCode.EPISODE_TIMEOUT,
+                                     f"episode did not end within {timeout} s", times)
+        # A status that ends the episode while it still runs (a rejected trajectory) is an
+        # error of the episode: nothing in the stack re-plans.
+        state = (EpisodeState(final.state) if final.state in ENDED_STATES
+                 else EpisodeState.ERROR)
+        return EpisodeResult(task, variation, seed, state == EpisodeState.SUCCESS,
+                             final.step, state, self._failure(final), times)

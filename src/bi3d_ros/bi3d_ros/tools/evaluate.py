@@ -66,8 +66,10 @@ def main(argv: list[str] | None = None) -> int:
         for task, i in tqdm(jobs, desc="episodes", unit="ep"):
             result = client.run_episode(task, args.variation, args.seed_start + i, args.timeout)
             results.append(result)
-            tqdm.write(f"{task} seed {result.seed}: {result.state} after {result.steps} steps"
-                       + (f" ({result.error})" if result.error else ""))
+            # Enum names (SUCCESS, planner:IK_FAILED, ...) first, the text for people after.
+            failure = result.failure
+            tqdm.write(f"{task} seed {result.seed}: {result.state.name} after {result.steps} "
+                       "steps" + (f" ({failure.label}: {failure.text})" if failure else ""))
     except KeyboardInterrupt:
         print("interrupted: reporting the episodes that finished", file=sys.stderr)
     except (TimeoutError, RuntimeError) as err:  # the stack is not (all) up

@@ -16,6 +16,7 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
+from bi3d.codes import EpisodeState, name_of
 from bi3d.data.bags import BagWriter
 from bi3d_msgs.msg import EpisodeStatus
 from bi3d_ros import qos, topics
@@ -104,7 +105,7 @@ class Recorder(Node):
                 if isinstance(msg, EpisodeStatus):
                     self.sink.on_episode(msg.episode_id, {
                         "task": msg.task, "variation": str(msg.variation),
-                        "seed": str(msg.seed), "state": _STATE_NAMES.get(msg.state, "?"),
+                        "seed": str(msg.seed), "state": name_of(EpisodeState, msg.state),
                         "steps": str(msg.step)})
             self.sink.write(topic, type_name, self.get_clock().now().nanoseconds, cdr,
                             episode_id)
@@ -117,11 +118,6 @@ class Recorder(Node):
             self.get_logger().info(text)
         else:  # after Ctrl-C the context is gone and /rosout with it
             print(f"[recorder] {text}", file=sys.stderr)
-
-
-_STATE_NAMES = {EpisodeStatus.STATE_IDLE: "IDLE", EpisodeStatus.STATE_RUNNING: "RUNNING",
-                EpisodeStatus.STATE_SUCCESS: "SUCCESS", EpisodeStatus.STATE_STEP_LIMIT:
-                "STEP_LIMIT", EpisodeStatus.STATE_ERROR: "ERROR"}
 
 
 def main() -> int:
