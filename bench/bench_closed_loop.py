@@ -7,9 +7,11 @@
 The scripted expert's keyposes are sent through the planner (as the ROS stack does) instead
 of the expert's own Cartesian IK motions, so this measures what the planner and simulator
 allow: the upper bound of a learned policy. Reported per task: success, and of the failures
-how many the planner caused (PlanStatus code) versus the simulator (trajectory rejected,
-step limit, success predicate false after the last keypose). Every failure is listed with
-its step and text, so expert keyposes that lack ignore-collision flags can be fixed.
+how many the planner caused (PlanStatus code) versus the rest: the simulator (trajectory
+rejected, step limit, success predicate false after the last keypose) or the expert itself
+(policy:INFERENCE_FAILED). Failures are classified by the result's failure value, never
+its text. Every failure is listed with its step, code and text, so expert keyposes that
+lack ignore-collision flags can be fixed.
 
 ``--emulate-flags`` shows what those flags would give: a keypose that fails with
 GOAL_IN_COLLISION or START_IN_COLLISION against scene objects or the table only (no arm-arm
@@ -32,6 +34,7 @@ import numpy as np
 from tqdm import tqdm
 
 from bi3d import robot
+from bi3d.codes import EpisodeErrorCode, Stage
 from bi3d.eval.closed_loop import EpisodeResult, ExpertKeyposes, run_episode
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanResult, PlanStatusCode
 from bi3d.sim.config import CameraConfig, SceneConfig
@@ -39,7 +42,6 @@ from bi3d.sim.env import BimanualSim
 from bi3d.sim.tasks import TASKS
 from bi3d.types import BimanualKeyposeData, ObservationData, SceneObjectState
 
-PLANNER_PREFIX = "planner failed"
 ARM_NAMES = {f"{a}_arm": a for a in robot.ARMS}
 
 
@@ -89,14 +91,21 @@ class FlagEmulatingPlanner:
 
 
 def cause(r: EpisodeResult) -> str:
-    """'ok', 'planner:<CODE>', or 'sim:<what>' for one episode."""
+    """'ok', 'planner:<CODE>', 'sim:<what>' or 'policy:<CODE>' for one episode."""
     if r.success:
         return "ok"
-    if r.error.startswith(PLANNER_PREFIX):
-        return "planner:" + r.error.split(": ")[1]
-    if r.error.startswith("trajectory rejected"):
-        return "sim:rejected"
-    return "sim:" + (r.state.lower() if not r.error else "error")
+    f = r.failure
+    if f is None:  # ended without an error: the step limit (success predicate still false)
+        return "sim:" + r.state.name.lower()
+    if f.stage is Stage.SIM:
+        rejected = f.code == EpisodeErrorCode.INVALID_TRAJECTORY
+        return "sim:" + ("rejected" if rejected else f.code.name.lower())
+    return f.label  # planner:IK_FAILED, policy:INFERENCE_FAILED, ...
+
+
+def describe(r: EpisodeResult) -> str:
+    """The outcome's enum names, then the text for people."""
+    return f"{r.outcome}: {r.error}" if r.failure is not None else r.outcome
 
 
 def main() -> None:
@@ -143,7 +152,7 @@ def main() -> None:
             )
             rs.append(r)
             if not r.success:
-                tqdm.write(f"{task} seed {seed}: {r.error or r.state}", file=sys.stderr)
+                tqdm.write(f"{task} seed {seed}: {describe(r)}", file=sys.stderr)
         ok = sum(r.success for r in rs)
         tqdm.write(f"{task}: {ok}/{len(rs)}", file=sys.stderr)
 
@@ -156,19 +165,21 @@ def main() -> None:
         + (f" --tasks {' '.join(args.tasks)}" if args.tasks != sorted(TASKS) else "")
         + "`",
         "",
-        "| task | success | planner failures | sim failures |",
+        "| task | success | planner failures | other failures |",
         "|---|---|---|---|",
     ]
     total, fails = Counter(), []
     for task, rs in results.items():
         causes = Counter(cause(r) for r in rs)
         planner_f = {c[8:]: n for c, n in causes.items() if c.startswith("planner:")}
-        sim_f = {c[4:]: n for c, n in causes.items() if c.startswith("sim:")}
+        # sim causes without their prefix (as before); a policy's keeps it
+        other_f = {c.removeprefix("sim:"): n for c, n in causes.items()
+                   if c != "ok" and not c.startswith("planner:")}
         total.update(causes)
         lines.append(
             f"| {task} | {causes['ok']}/{len(rs)} | "
             f"{', '.join(f'{k} {v}' for k, v in sorted(planner_f.items())) or '-'} | "
-            f"{', '.join(f'{k} {v}' for k, v in sorted(sim_f.items())) or '-'} |"
+            f"{', '.join(f'{k} {v}' for k, v in sorted(other_f.items())) or '-'} |"
         )
         fails += [r for r in rs if not r.success]
     n = sum(total.values())
@@ -183,9 +194,9 @@ def main() -> None:
         "",
     ]
     if fails:
-        lines.append("Failures (task, seed, step, text):")
+        lines.append("Failures (task, seed, step, code, text):")
         lines.append("")
-        lines += [f"- {r.task} seed {r.seed} step {r.steps}: {r.error or r.state}" for r in fails]
+        lines += [f"- {r.task} seed {r.seed} step {r.steps}: {describe(r)}" for r in fails]
     if flagger is not None and flagger.flagged:
         seen = Counter(flagger.flagged)
         lines += [

@@ -101,13 +101,17 @@ def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, ch
         assert node.stop() == 0, node.log()
 
 
-@pytest.mark.parametrize("kind", ["missing", "corrupt"])
+@pytest.mark.parametrize("kind", ["missing", "corrupt", "corrupt_in_misleading_folder"])
 def test_bad_checkpoint_is_reported_and_the_node_keeps_running(tmp_path, kind):
-    path = tmp_path / "policy.pt"
-    if kind == "corrupt":
+    # A folder named like the missing-file message: a code read from the text would say
+    # MISSING_CHECKPOINT for a file that is there but corrupt.
+    folder = tmp_path / "does not exist" if kind == "corrupt_in_misleading_folder" else tmp_path
+    folder.mkdir(exist_ok=True)
+    path = folder / "policy.pt"
+    if kind != "missing":
         path.write_bytes(b"not a torch checkpoint")
-    expected = {"missing": PolicyStatus.MISSING_CHECKPOINT,
-                "corrupt": PolicyStatus.INVALID_CHECKPOINT}[kind]
+    expected = (PolicyStatus.MISSING_CHECKPOINT if kind == "missing"
+                else PolicyStatus.INVALID_CHECKPOINT)
     node = NodeProcess("policy", ["-p", f"checkpoint:={path}"], tmp_path / "policy.log")
     probe = _probe()
     try:

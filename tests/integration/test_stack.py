@@ -9,6 +9,7 @@ import signal
 import pytest
 from rclpy.serialization import deserialize_message
 
+from bi3d.codes import EpisodeErrorCode, EpisodeState, Stage
 from bi3d.data.bags import bag_metadata, bag_topics, read_bag
 from bi3d_msgs.msg import EpisodeStatus
 from bi3d_ros.launch import NodeProcess, wait_until
@@ -36,8 +37,8 @@ def test_one_episode_through_the_stack_is_recorded_and_replays(tmp_path, checkpo
         result = stack.client.run_episode(TASK, 0, 100_000, timeout=300)
     finally:
         codes = stack.stop()
-    assert result.state == "STEP_LIMIT", (result, stack.logs())
-    assert result.steps == 2
+    assert result.state == EpisodeState.STEP_LIMIT, (result, stack.logs())
+    assert result.steps == 2 and result.failure is None
     assert result.times.policy > 0 and result.times.plan > 0 and result.times.render > 0
     assert codes == {"policy": 0, "planner": 0, "sim_bridge": 0, "recorder": 0}, stack.logs()
 
@@ -80,7 +81,9 @@ def test_killing_the_policy_mid_episode_ends_it_with_an_error(tmp_path, checkpoi
         result = stack.client.run_episode(TASK, 0, 100_001, timeout=120)
     finally:
         stack.stop()
-    assert result.state == "ERROR", result
+    assert result.state == EpisodeState.ERROR, result
+    assert (result.failure.stage, result.failure.code) == (Stage.SIM,
+                                                           EpisodeErrorCode.STEP_TIMEOUT)
     assert "no valid trajectory" in result.error
     bags = sorted(stack.bags.iterdir())
     assert len(bags) == 1
