@@ -182,6 +182,7 @@ class StackClient(Node):
         future = self._reset.call_async(
             ResetEpisode.Request(task=task, variation=variation, seed=seed))
         deadline = time.monotonic() + timeout
+
         def evaluator_failure(code: EvaluatorErrorCode, text: str,
                               times: StageTimes | None = None) -> EpisodeResult:
             return EpisodeResult(task, variation, seed, False, 0, EpisodeState.ERROR,
