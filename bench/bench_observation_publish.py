@@ -10,14 +10,13 @@ per image size, and the 256²/128² ratio of the full path.
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 from pathlib import Path
 
 from bi3d.sim.config import CameraConfig, SceneConfig
 from bi3d.sim.env import BimanualSim
-from bi3d_ros.dds import apply_network_defaults
+from bi3d_ros.dds import apply_isolated_run_defaults
 from bi3d_ros.launch import NodeProcess, wait_until
 
 
@@ -46,8 +45,7 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=10)
     args = parser.parse_args()
-    apply_network_defaults()
-    os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+    apply_isolated_run_defaults()
     import rclpy
     from rclpy.duration import Duration
     from rclpy.node import Node

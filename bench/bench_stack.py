@@ -12,7 +12,6 @@ policy with 1 torch thread, and plan with the same planner settings.
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import tempfile
 import threading
@@ -27,7 +26,7 @@ from bi3d.policy.interface import load_checkpoint
 from bi3d.policy.loading import load_policy
 from bi3d.sim.config import CameraConfig, SceneConfig
 from bi3d.sim.env import BimanualSim
-from bi3d_ros.dds import apply_network_defaults
+from bi3d_ros.dds import apply_isolated_run_defaults
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,8 +96,7 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--step-limit", type=int, default=6)
     args = parser.parse_args()
-    apply_network_defaults()
-    os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+    apply_isolated_run_defaults()
     image_size = int(load_checkpoint(args.checkpoint)["config"]["vision"]["image_size"])
     workdir = Path(tempfile.mkdtemp(prefix="bench_stack_"))
     try:

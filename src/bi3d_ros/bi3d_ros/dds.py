@@ -50,10 +50,11 @@ def apply_network_defaults(environ: MutableMapping[str, str] | None = None) -> d
     return applied
 
 
-def apply_test_defaults(environ: MutableMapping[str, str] | None = None) -> dict[str, str]:
+def apply_isolated_run_defaults(environ: MutableMapping[str, str] | None = None) -> dict[str, str]:
     """``apply_network_defaults`` plus a ROS domain of this process's own (1..100, inside
     the 0..101 ROS documents as safe on Linux) unless ``ROS_DOMAIN_ID`` is set: for test
-    runs, so concurrent runs on one machine never see each other. Returns what was set."""
+    runs and benchmarks, so concurrent runs on one machine never see each other. Returns
+    what was set."""
     env = os.environ if environ is None else environ
     changed = apply_network_defaults(env)
     if "ROS_DOMAIN_ID" not in env:
