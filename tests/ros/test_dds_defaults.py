@@ -8,7 +8,7 @@ import subprocess
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from bi3d_ros.dds import apply_network_defaults, fastdds_profile_path
+from bi3d_ros.dds import apply_isolated_run_defaults, apply_network_defaults, fastdds_profile_path
 
 ROOT = Path(__file__).resolve().parents[2]
 DDS_VARS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE",
@@ -22,6 +22,16 @@ def test_defaults_fill_an_empty_environment():
     assert Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"]) == fastdds_profile_path()
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert applied == env
+
+
+def test_isolated_runs_get_a_safe_private_domain_unless_one_is_set():
+    env: dict[str, str] = {}
+    applied = apply_isolated_run_defaults(env)
+    assert 1 <= int(env["ROS_DOMAIN_ID"]) <= 100  # ROS: 0..101 are safe on Linux
+    assert applied["ROS_DOMAIN_ID"] == env["ROS_DOMAIN_ID"]
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    env = {"ROS_DOMAIN_ID": "7"}
+    assert "ROS_DOMAIN_ID" not in apply_isolated_run_defaults(env) and env["ROS_DOMAIN_ID"] == "7"
 
 
 def test_user_choices_are_kept():
