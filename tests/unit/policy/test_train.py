@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from typing import Any
 
 import torch
 
@@ -10,25 +11,68 @@ from bi3d.policy.train import main, train
 from .conftest import tiny_config
 
 
+def _assert_same_state(a: Any, b: Any, path: str) -> None:
+    """Nested dicts / lists of tensors and plain values, equal bit for bit."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype, path
+        assert torch.equal(a, b), f"{path} differs"
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and set(a) == set(b), f"{path}: keys {set(a) ^ set(b)}"
+        for k in a:
+            _assert_same_state(a[k], b[k], f"{path}[{k!r}]")
+    elif isinstance(a, list | tuple):
+        assert isinstance(b, list | tuple) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_same_state(x, y, f"{path}[{i}]")
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+def _differing_weights(a: Bi3DPolicy, b: Bi3DPolicy) -> list[str]:
+    sa, sb = a.model.state_dict(), b.model.state_dict()
+    return [k for k in sa if not torch.equal(sa[k], sb[k])]
+
+
 def test_train_checkpoints_curve_and_resume(tiny_samples, tmp_path):
     cfg = tiny_config()
     cfg.training.checkpoint_every = cfg.training.log_every = 4
+    # The reference: 8 iterations without a break.
+    straight = Bi3DPolicy(cfg)
+    straight_hist = train(straight, tiny_samples, tmp_path / "straight", iterations=8,
+                          progress=False)
+    straight_ckpt = torch.load(tmp_path / "straight" / "checkpoint_last.pt", weights_only=True)
+
+    run = tmp_path / "run"
     policy = Bi3DPolicy(cfg)
-    hist = train(policy, tiny_samples, tmp_path, iterations=4, progress=False)
-    assert hist["iteration"] == [4] and (tmp_path / "loss_curve.png").stat().st_size > 0
-    ckpt = torch.load(tmp_path / "checkpoint_last.pt", weights_only=True)
+    hist = train(policy, tiny_samples, run, iterations=4, progress=False)
+    assert hist["iteration"] == [4] and (run / "loss_curve.png").stat().st_size > 0
+    ckpt = torch.load(run / "checkpoint_last.pt", weights_only=True)
     assert ckpt["extra"]["iteration"] == 4 and "optimizer" in ckpt["extra"]
+    assert _differing_weights(policy, straight), "4 and 8 iterations gave the same weights"
+    # A reset optimizer on resume must show in the weights (Adam's moments steer every
+    # step), so the equality below would catch one; resume from a copy without its state.
+    reset = {**ckpt, "extra": {**ckpt["extra"], "optimizer": {
+        "state": {}, "param_groups": ckpt["extra"]["optimizer"]["param_groups"]}}}
+    torch.save(reset, tmp_path / "reset_optimizer.pt")
+
     resumed = Bi3DPolicy(cfg)
-    hist = train(
-        resumed,
-        tiny_samples,
-        tmp_path,
-        iterations=8,
-        progress=False,
-        resume=tmp_path / "checkpoint_last.pt",
-    )
+    hist = train(resumed, tiny_samples, run, iterations=8, progress=False,
+                 resume=run / "checkpoint_last.pt")
     assert hist["iteration"] == [4, 8]
-    assert torch.load(tmp_path / "checkpoint_last.pt", weights_only=True)["extra"]["iteration"] == 8
+    # Weights, optimizer state, random streams and the loss curve continue exactly as in
+    # the uninterrupted run: nothing was reset or re-drawn on resume.
+    assert not _differing_weights(resumed, straight), _differing_weights(resumed, straight)
+    assert hist == straight_hist
+    last = torch.load(run / "checkpoint_last.pt", weights_only=True)
+    assert last["extra"]["iteration"] == 8
+    for key in ("optimizer", "rng_batches", "rng_torch"):
+        _assert_same_state(last["extra"][key], straight_ckpt["extra"][key], key)
+
+    without_moments = Bi3DPolicy(cfg)
+    train(without_moments, tiny_samples, tmp_path / "reset", iterations=8, progress=False,
+          resume=tmp_path / "reset_optimizer.pt")
+    assert _differing_weights(without_moments, straight), \
+        "resuming with a reset optimizer gave the uninterrupted run's weights"
 
 
 def test_cli_trains_from_a_config_file(tiny_samples, tmp_path):
