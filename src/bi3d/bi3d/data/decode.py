@@ -143,7 +143,8 @@ def joint_state_from_msg(msg: Any, what: str = "joint_state") -> JointStateData:
 
 def trajectory_from_msg(msg: Any) -> JointTrajectoryData:
     """trajectory_msgs/JointTrajectory -> validated JointTrajectoryData: consistent lengths,
-    finite values, strictly increasing times."""
+    finite values, strictly increasing times. Velocities and accelerations are read when
+    every point has them (None otherwise)."""
     names = list(msg.joint_names)
     if not names:
         raise MessageError("joint_trajectory: no joint names")
@@ -161,6 +162,11 @@ def trajectory_from_msg(msg: Any) -> JointTrajectoryData:
             raise MessageError(
                 f"joint_trajectory: point {i} has {len(point.velocities)} velocities for {n} joints"
             )
+        if len(point.accelerations) not in (0, n):
+            raise MessageError(
+                f"joint_trajectory: point {i} has {len(point.accelerations)} accelerations "
+                f"for {n} joints"
+            )
     positions = np.array([p.positions for p in msg.points], dtype=np.float64)
     times = np.array([duration_from_msg(p.time_from_start) for p in msg.points])
     if not np.all(np.isfinite(positions)):
@@ -172,8 +178,15 @@ def trajectory_from_msg(msg: Any) -> JointTrajectoryData:
         velocities = np.array([p.velocities for p in msg.points], dtype=np.float64)
         if not np.all(np.isfinite(velocities)):
             raise MessageError("joint_trajectory: velocities contain NaN or inf")
+    # The planner sends accelerations (its time parameterisation); they were dropped here,
+    # so a received or bagged trajectory differed from the one planned.
+    accelerations = None
+    if all(len(p.accelerations) == n for p in msg.points):
+        accelerations = np.array([p.accelerations for p in msg.points], dtype=np.float64)
+        if not np.all(np.isfinite(accelerations)):
+            raise MessageError("joint_trajectory: accelerations contain NaN or inf")
     return JointTrajectoryData(joint_names=names, times=times, positions=positions,
-                               velocities=velocities)
+                               velocities=velocities, accelerations=accelerations)
 
 
 # --- scene objects ------------------------------------------------------------------
