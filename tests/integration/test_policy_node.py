@@ -3,8 +3,11 @@ observations and missing checkpoints are reported on policy_status and the node 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import torch
 
 from bi3d.policy.config import (
     DenoiserConfig,
@@ -13,6 +16,7 @@ from bi3d.policy.config import (
     PolicyConfig,
     VisionConfig,
 )
+from bi3d.policy.loading import load_policy
 from bi3d.policy.policy import Bi3DPolicy
 from bi3d.policy.synthetic import make_samples
 from bi3d_msgs.msg import BimanualKeypose, Observation, PolicyStatus
@@ -64,22 +68,49 @@ def _status_for(probe: TopicProbe, step: int, timeout: float = 60.0) -> PolicySt
     return answered()[-1]
 
 
+def _assert_unit_quaternions(msg: BimanualKeypose) -> None:
+    """On the wire, before the decoder normalises them."""
+    for pose in (msg.left_pose, msg.right_pose):
+        q = pose.orientation
+        assert abs(np.linalg.norm([q.x, q.y, q.z, q.w]) - 1.0) < 1e-6, q
+
+
+def _assert_is_the_policys_answer(msg: BimanualKeypose, observation: Observation,
+                                  checkpoint: Path) -> None:
+    """The keypose is the one the checkpoint's policy gives for ``observation`` as this
+    process decodes it: the policy seeds its sampler on reset, so a fresh load reproduces
+    the node's first answer (up to float rounding)."""
+    assert (msg.episode_id, msg.step) == (observation.episode_id, observation.step)
+    assert msg.policy_name == "bi3d_diffuser_actor"
+    _assert_unit_quaternions(msg)
+    torch.set_num_threads(1)  # as the node runs it
+    reference = load_policy(checkpoint)
+    reference.reset()
+    want = reference.predict(conv.observation_from_msg(observation))
+    got = conv.keypose_from_msg(msg)
+    for arm, (g, w) in enumerate(zip(got.poses, want.poses, strict=True)):
+        np.testing.assert_allclose(g.position, w.position, rtol=0, atol=1e-4,
+                                   err_msg=f"arm {arm} position")
+        # q and -q are the same rotation.
+        dot = abs(float(np.dot(g.orientation_xyzw, w.orientation_xyzw)))
+        assert dot > 1 - 1e-6, f"arm {arm} orientation {g.orientation_xyzw} != {w}"
+    assert (got.gripper_open, got.ignore_collision) == (want.gripper_open, want.ignore_collision)
+
+
 def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, checkpoint):
     node = NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}"], tmp_path / "policy.log")
     probe = _probe()
     try:
         probe.wait_for_subscribers(topics.OBSERVATION)
         pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
-        pub.publish(_observation(seed=1, step=0))
+        first = _observation(seed=1, step=0)
+        pub.publish(first)
         status = _status_for(probe, 0)
         assert status.error_code == PolicyStatus.NONE, status.error_msg
         assert status.state == PolicyStatus.STATE_READY
         assert status.policy_name == "bi3d_diffuser_actor"
         keypose = probe.wait_for_messages(topics.KEYPOSE, 1)[0]
-        assert (keypose.episode_id, keypose.step) == ("policy-test", 0)
-        parsed = conv.keypose_from_msg(keypose)  # finite, non-zero quaternions
-        for pose in parsed.poses:
-            assert np.all(np.abs(pose.position) < 5.0)
+        _assert_is_the_policys_answer(keypose, first, checkpoint)
 
         pub.publish(_observation(seed=2, step=1, nan_depth=True))
         status = _status_for(probe, 1)
@@ -95,7 +126,10 @@ def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, ch
 
         pub.publish(_observation(seed=4, step=3))  # still serving
         assert _status_for(probe, 3).error_code == PolicyStatus.NONE
-        assert len(probe.wait_for_messages(topics.KEYPOSE, 2)) == 2
+        keyposes = probe.wait_for_messages(topics.KEYPOSE, 2)
+        assert len(keyposes) == 2  # none for the refused observations
+        assert (keyposes[1].episode_id, keyposes[1].step) == ("policy-test", 3)
+        _assert_unit_quaternions(keyposes[1])
     finally:
         probe.close()
         assert node.stop() == 0, node.log()
