@@ -26,6 +26,9 @@ STACK_TOPICS = {"/bi3d/observation", "/bi3d/keypose", "/bi3d/joint_trajectory",
                 "/bi3d/joint_states", "/bi3d/episode_status", "/bi3d/policy_status",
                 "/bi3d/plan_status", "/bi3d/cameras/front/rgb", "/bi3d/cameras/front/depth",
                 "/bi3d/cameras/right_wrist/camera_info"}
+# Four node processes, a trained policy and whole episodes: 10-30 s per test.
+pytestmark = pytest.mark.slow
+
 # Reliable topics must replay byte for byte; sensor-data topics are best effort.
 RELIABLE = ["/bi3d/observation", "/bi3d/keypose", "/bi3d/joint_trajectory"]
 

@@ -4,6 +4,7 @@ within 1 cm and 5 degrees: the whole data path (expert -> bag -> samples -> trai
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from bi3d.data.demos import load_demo_samples
@@ -21,6 +22,7 @@ from bi3d.policy.train import train
 from bi3d_ros.tools.generate_demos import DemoJob, record_demo
 
 
+@pytest.mark.slow  # ~60 s on 2 cores: expert demos, bags, then training to overfit
 def test_overfits_recorded_demo_bags(tmp_path):
     for seed in (0, 1):
         assert record_demo(DemoJob("lift_ball", 0, seed, 64, str(tmp_path))).success

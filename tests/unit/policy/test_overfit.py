@@ -2,6 +2,7 @@
 back within 1 cm and 5 degrees, gripper state right (tiny model, < 60 s on 2 cores)."""
 
 import numpy as np
+import pytest
 import torch
 
 from bi3d.geometry import quaternion_angle
@@ -11,6 +12,7 @@ from bi3d.policy.train import train
 from .conftest import tiny_config
 
 
+@pytest.mark.slow  # ~22 s on 2 cores: hundreds of training iterations
 def test_overfits_a_handful_of_demos(tiny_samples):
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # one thread is faster than two on a shared 2-core box
