@@ -100,3 +100,37 @@ def test_ik_unreachable_orientation_fails_after_restarts():
     assert isinstance(res, IKFailure)
     assert res.attempts == 4 and res.position_error > 1e-3
     assert "left arm" in res.message and "mm" in res.message
+
+
+@pytest.mark.parametrize("arm", robot.ARMS)
+def test_fk_pose_matches_pybullet(bullet_arms, arm):
+    cid, ids = bullet_arms
+    q = robot.JOINT_HOME + 0.2
+    pose = PandaIK(arm).fk(q)
+    pos, quat = bullet_tcp(cid, ids[arm], q)
+    assert np.linalg.norm(pose.position - pos) < 1e-6
+    assert quaternion_angle(pose.orientation_xyzw, quat) < 1e-6
+
+
+def test_track_follows_a_line_continuously_and_reports_residuals():
+    """Best effort from the previous answer: small joint steps, residuals by FK."""
+    ik = PandaIK("left")
+    start = ik.fk(robot.JOINT_HOME)
+    q = robot.JOINT_HOME
+    for k in range(1, 21):
+        target = start.position + np.array([0.0, 0.0, -0.005 * k])  # 10 cm down in 5 mm steps
+        q_next, pos_err, rot_err = ik.track(target, start.orientation_xyzw, q)
+        assert pos_err < 1e-3 and rot_err < 1e-2
+        assert (pos_err, rot_err) == pytest.approx(
+            ik.residual(q_next, target, start.orientation_xyzw), abs=1e-12)
+        assert np.max(np.abs(q_next - q)) < 0.1
+        q = q_next
+
+
+def test_track_out_of_reach_returns_best_effort_not_failure():
+    ik = PandaIK("right")
+    target = np.array([1.6, -0.45, 1.0])  # beyond reach: no restarts, just the residual
+    q, pos_err, _ = ik.track(target, np.array([0, 0, 0, 1.0]), robot.JOINT_HOME)
+    assert np.all(q >= robot.JOINT_LOWER) and np.all(q <= robot.JOINT_UPPER)
+    assert pos_err > 0.3
+    assert pos_err == pytest.approx(ik.residual(q, target, np.array([0, 0, 0, 1.0]))[0])

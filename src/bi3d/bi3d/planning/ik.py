@@ -1,9 +1,13 @@
-"""Inverse kinematics of one Panda to a TCP pose, within joint limits.
+"""Inverse kinematics of one Panda to a TCP pose, within joint limits: the one IK of bi3d.
 
 Damped least squares on the geometric Jacobian with the joints clamped to their limits
 after every step (PyBullet's own IK ignores limits, FIELD-NOTES), first from the seed
 (the current joints, so the answer stays near them), then from random restarts drawn with
 an explicit seed. Every answer is verified by forward kinematics before it is returned.
+
+The planner and the scripted expert (``bi3d.sim.motion``) both use it, so a keypose the
+expert reaches is one the planner accepts: ``solve``/``solutions`` hold the planner's
+tolerance; ``track`` is the best-effort variant for the expert's Cartesian guide waypoints.
 """
 
 from __future__ import annotations
@@ -14,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from bi3d import robot
-from bi3d.geometry import normalize_quaternion, quaternion_to_matrix
+from bi3d.geometry import matrix_to_pose, normalize_quaternion, quaternion_to_matrix
 from bi3d.planning.kinematics import PandaKinematics
+from bi3d.types import Pose
 
 # Converged: 0.1 mm and 0.06 deg, an order of magnitude inside the sub-mm / sub-degree contract.
 POSITION_TOLERANCE = 1e-4  # m
@@ -83,7 +88,7 @@ def _rotation_error(r_target: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 class PandaIK:
-    """IK for one arm. Shapes: q (7,), position (3,), quaternion xyzw (4,)."""
+    """IK for one arm ("left" or "right"). Shapes: q (7,), position (3,), quaternion xyzw (4,)."""
 
     def __init__(
         self,
@@ -99,6 +104,10 @@ class PandaIK:
         self.max_step = max_step  # rad, largest joint-space step per iteration
         self.lower = robot.JOINT_LOWER + LIMIT_MARGIN
         self.upper = robot.JOINT_UPPER - LIMIT_MARGIN
+
+    def fk(self, q: np.ndarray) -> Pose:
+        """TCP pose (world) of joints q (7,)."""
+        return Pose(*matrix_to_pose(self.kin.tcp_transform(q)))
 
     def residual(
         self, q: np.ndarray, position: np.ndarray, quat_xyzw: np.ndarray
@@ -179,3 +188,24 @@ class PandaIK:
     ) -> IKSolution | IKFailure:
         """The first verified solution, or an IKFailure with the arm and best residual."""
         return next(iter(self.solutions(position, quat_xyzw, seed_q, restarts, seed)))
+
+    def track(
+        self, position: np.ndarray, quat_xyzw: np.ndarray, seed_q: np.ndarray
+    ) -> tuple[np.ndarray, float, float]:
+        """Best effort: (q, position error m, orientation error rad) of one descent from seed_q.
+
+        No restarts and no tolerance: the answer stays on the seed's branch, so a sequence
+        of nearby targets, each seeded with the previous answer, gives a continuous joint
+        path (the expert's Cartesian guide waypoints, which may be a few mm off). The
+        residuals are FK's at the returned q; the caller decides what is close enough.
+        """
+        position = np.asarray(position, dtype=np.float64).reshape(3)
+        quat = normalize_quaternion(np.asarray(quat_xyzw, dtype=np.float64).reshape(4))
+        q, pos_err, rot_err, iters = self._descend(
+            np.asarray(seed_q, dtype=np.float64), position, quaternion_to_matrix(quat)
+        )
+        if iters == self.max_iterations:
+            # Not converged: the descent's residuals predate its last step; measure q itself.
+            # (Converged ones were measured at q; waypoints are ~1000 per demo, so skip it.)
+            pos_err, rot_err = self.residual(q, position, quat)
+        return q, pos_err, rot_err

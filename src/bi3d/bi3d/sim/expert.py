@@ -7,8 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bi3d.sim.ik import IKError, PandaIK
-from bi3d.sim.motion import CartesianIKMotion, MotionGenerator, MotionSegment
+from bi3d.sim.motion import CartesianIKMotion, MotionError, MotionGenerator, MotionSegment
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks import Task, make_task
 from bi3d.types import BimanualKeyposeData
@@ -115,18 +114,16 @@ def execute_segment(scene: BimanualScene, segment: MotionSegment,
 
 
 class Expert:
-    """Runs tasks' scripted keyposes through a ``MotionGenerator`` (default: Cartesian IK)."""
+    """Runs tasks' scripted keyposes through a ``MotionGenerator`` (default: Cartesian IK
+    with the planner's IK, so every keypose it reaches is one the planner accepts)."""
 
     def __init__(self, scene: BimanualScene | None = None,
                  motion: MotionGenerator | None = None) -> None:
         self.scene = scene or BimanualScene()
-        self._ik = PandaIK() if motion is None else None
-        self.motion = motion or CartesianIKMotion(self._ik)  # type: ignore[arg-type]
+        self.motion = motion or CartesianIKMotion()
         self.task: Task | None = None
 
     def close(self) -> None:
-        if self._ik is not None:
-            self._ik.close()
         self.scene.close()
 
     def run(self, task_name: str, variation: int, seed: int,
@@ -150,7 +147,7 @@ class Expert:
                 before_keypose(k, kp)
             try:
                 seg = self.motion.plan(scene.joint_positions(), kp, scene.config.frame_dt)
-            except IKError as exc:
+            except MotionError as exc:
                 error = str(exc)
                 break
             changes = kp.gripper_open != scene.gripper_open
