@@ -8,10 +8,16 @@ from conftest import HOME14, OPEN_FINGERS
 
 from bi3d import robot
 from bi3d.geometry import matrix_to_pose
+from bi3d.planning.holding import set_scene
 from bi3d.planning.kinematics import PandaKinematics
 from bi3d.types import Attachment, Pose, Primitive, PrimitiveShape, SceneObjectState
 
 H = robot.JOINT_HOME
+
+
+def place(world, objects, q) -> None:
+    """The planner's scene set-up: objects at q, holders inferred with the world's fingers."""
+    set_scene(world, objects, q, world.fingers)
 
 
 def q14(left: dict[int, float] | None = None, right: dict[int, float] | None = None) -> np.ndarray:
@@ -40,7 +46,7 @@ def box(name: str, position, size=(0.08, 0.08, 0.08), attached=Attachment.NONE) 
 
 @pytest.fixture(autouse=True)
 def empty_scene(world):
-    world.set_objects([], HOME14)
+    place(world, [], HOME14)
     world.set_ignore_collision(False, False)
 
 
@@ -75,14 +81,14 @@ def test_self_collision_pair(world, arm):
 
 def test_arm_object_pair_and_ignore_flags(world):
     tcp = in_hand("left")
-    world.set_objects([box("cube", tcp)], HOME14)
+    place(world, [box("cube", tcp)], HOME14)
     assert world.collisions(HOME14) == [("cube", "left_arm")]
     assert "left_arm/" in world.describe(HOME14) and "cube" in world.describe(HOME14)
     world.set_ignore_collision(False, True)  # the other arm's flag changes nothing
     assert not world.is_valid(HOME14)
     world.set_ignore_collision(True, False)  # PerAct2: left arm may touch scene objects
     assert world.is_valid(HOME14)
-    world.set_objects([box("cube", tcp + np.array([0.0, 0.0, 0.3]))], HOME14)  # moved away: free
+    place(world, [box("cube", tcp + np.array([0.0, 0.0, 0.3]))], HOME14)  # moved away: free
     world.set_ignore_collision(False, False)
     assert world.is_valid(HOME14)
 
@@ -115,22 +121,22 @@ def test_primitives_sphere_and_cylinder(world):
         Pose(tcp + np.array([0.0, 0.5, 0.0]), [0, 0, 0, 1.0]),
         [Primitive(PrimitiveShape.CYLINDER, (0.2, 0.03), Pose.identity())],
     )
-    world.set_objects([ball, can], HOME14)
+    place(world, [ball, can], HOME14)
     assert world.collisions(HOME14) == [("ball", "right_arm")]
-    world.set_objects([can], HOME14)
+    place(world, [can], HOME14)
     assert world.is_valid(HOME14)
 
 
 def test_attached_object_moves_with_its_hand(world):
     tcp = in_hand("left")
     held = box("held", tcp, size=(0.05, 0.05, 0.05), attached=Attachment.LEFT)
-    world.set_objects([held], HOME14)
+    place(world, [held], HOME14)
     assert world.is_valid(HOME14)  # the grasp itself is not a collision
     # Swing the left arm towards the right: the held box now hits the right arm's hand.
     lowered = q14({1: 1.6, 3: -0.5})  # lean into the table: arm and held box collide with it
     assert ("held", "table") in world.collisions(lowered)
     # An unattached box at the same place stays behind when the arm moves.
-    world.set_objects([box("free", tcp, size=(0.05, 0.05, 0.05))], HOME14)
+    place(world, [box("free", tcp, size=(0.05, 0.05, 0.05))], HOME14)
     assert ("free", "left_arm") in world.collisions(HOME14)
     moved = q14({0: 0.5})
     assert world.is_valid(moved)
@@ -144,7 +150,7 @@ def test_object_held_by_one_arm_collides_with_the_other(world):
         size=(0.1, 0.6, 0.02),
         attached=Attachment.LEFT,
     )
-    world.set_objects([big], HOME14)
+    place(world, [big], HOME14)
     assert ("right_arm", "tray") in world.collisions(HOME14)
     world.set_ignore_collision(False, True)
     assert world.is_valid(HOME14)
@@ -152,7 +158,7 @@ def test_object_held_by_one_arm_collides_with_the_other(world):
 
 def test_duplicate_object_names_rejected(world):
     with pytest.raises(ValueError, match="not unique"):
-        world.set_objects([box("a", (1, 1, 1)), box("a", (1, 2, 1))], HOME14)
+        place(world, [box("a", (1, 1, 1)), box("a", (1, 2, 1))], HOME14)
 
 
 # ------------------------------------------------- rules 1-4: objects, flags, holding, start
@@ -172,18 +178,18 @@ def tcp_box(arm: str, name: str, size, attached=Attachment.NONE, dz: float = 0.0
 
 def test_rule1_object_object_contacts_never_collide(world):
     # Two free objects interpenetrating (a drawer in its cabinet, a cube on a plate): free.
-    world.set_objects([box("cabinet", (0.6, 0.0, 0.7)), box("cube", (0.62, 0.0, 0.7))], HOME14)
+    place(world, [box("cabinet", (0.6, 0.0, 0.7)), box("cube", (0.62, 0.0, 0.7))], HOME14)
     assert world.is_valid(HOME14)
     # Links of one object held together ("body/link" names) do not collide with each other...
     held = [
         tcp_box("left", "cab", (0.03, 0.03, 0.03), Attachment.LEFT),
         tcp_box("left", "cab/drawer", (0.03, 0.03, 0.03), Attachment.LEFT, dz=0.02),
     ]
-    world.set_objects(held, HOME14)
+    place(world, held, HOME14)
     assert world.is_valid(HOME14)
     # ...but a held object does collide with another object: carry one into the cabinet.
     held[1] = tcp_box("left", "cube", (0.03, 0.03, 0.03), Attachment.LEFT, dz=0.02)
-    world.set_objects(held, HOME14)
+    place(world, held, HOME14)
     assert world.collisions(HOME14) == [("cab", "cube")]
 
 
@@ -195,7 +201,7 @@ def test_rule1_only_touched_links_of_a_reported_body_are_held(world):
         tcp_box("left", "cabinet/drawer", (0.03, 0.076, 0.03), Attachment.LEFT),  # in the fingers
         box("cabinet", tcp + np.array([0.0, 0.0, -0.25]), attached=Attachment.LEFT),
     ]
-    world.set_objects(objs, HOME14)
+    place(world, objs, HOME14)
     assert world.holders == {"cabinet/drawer": ("left",)}
     lowered = q14({1: 0.2})  # the hand moves down towards the cabinet, which does not follow
     assert ("cabinet", "left_arm") in world.collisions(lowered)
@@ -212,11 +218,11 @@ def test_rule3_each_end_of_a_reported_body_is_held_by_its_hand(world):
     ]
     world.set_fingers(np.array([0.04, 0.04, 0.035, 0.035]))
     try:
-        world.set_objects(objs, HOME14)
+        place(world, objs, HOME14)
         assert world.holders == {"rope": ("left",), "rope/seg2": ("right",)}
         assert world.is_valid(q14(None, {0: 0.1}))  # the right end moves with the right hand
         world.set_fingers(OPEN_FINGERS)  # right hand open: its end stays behind
-        world.set_objects(objs, HOME14)
+        place(world, objs, HOME14)
         assert world.holders == {"rope": ("left",)}
         assert ("right_arm", "rope/seg2") in world.collisions(q14(None, {0: 0.1}))
     finally:
@@ -226,12 +232,12 @@ def test_rule3_each_end_of_a_reported_body_is_held_by_its_hand(world):
 def test_rule2_ignore_flag_covers_objects_and_table_per_arm(world):
     tcp = in_hand("left")
     lean = q14({1: 1.6, 3: -0.5})  # left hand deep in the table
-    world.set_objects([box("cube", in_hand("right"))], HOME14)
+    place(world, [box("cube", in_hand("right"))], HOME14)
     world.set_ignore_collision(True, False)  # left may touch the table, right not the cube
     assert world.collisions(lean) == [("cube", "right_arm")]
     world.set_ignore_collision(True, True)
     assert world.is_valid(lean)
-    world.set_objects([box("cube", tcp)], HOME14)
+    place(world, [box("cube", tcp)], HOME14)
     world.set_ignore_collision(False, True)  # the right flag covers neither for the left arm
     assert world.collisions(lean) == [("left_arm", "table")]
     assert world.collisions(HOME14) == [("cube", "left_arm")]
@@ -243,13 +249,13 @@ def test_rule3_friction_grasp_is_inferred_from_closed_fingers(world):
     stick = tcp_box("left", "stick", (0.03, 0.02, 0.06))  # 2 cm across the fingers
     world.set_fingers(np.array([0.01, 0.01, 0.04, 0.04]))  # left closed on it
     try:
-        world.set_objects([stick], HOME14)
+        place(world, [stick], HOME14)
         assert world.holders == {"stick": ("left",)}
         assert world.is_valid(HOME14)  # the grasp is not a collision
         sideways = q14({0: 0.1})  # the hand moves ~4.5 cm along the finger axis
         assert world.is_valid(sideways)  # and the stick moves with it
         world.set_fingers(OPEN_FINGERS)  # open: not held, so a finger runs into it
-        world.set_objects([stick], HOME14)
+        place(world, [stick], HOME14)
         assert world.holders == {}
         assert world.collisions(sideways) == [("left_arm", "stick")]
     finally:
@@ -266,11 +272,11 @@ def test_rule3_two_handed_object_held_by_both(world):
     )
     world.set_fingers(np.array([0.01, 0.01, 0.01, 0.01]))
     try:
-        world.set_objects([tray], HOME14)
+        place(world, [tray], HOME14)
         assert world.holders == {"tray": ("left", "right")}
         assert world.is_valid(HOME14)
         world.set_fingers(np.array([0.01, 0.01, 0.04, 0.04]))  # right hand open: not a holder
-        world.set_objects([tray], HOME14)
+        place(world, [tray], HOME14)
         assert world.holders == {"tray": ("left",)}
         assert ("right_arm", "tray") in world.collisions(HOME14)
     finally:
@@ -304,5 +310,5 @@ def test_rule4_start_contacts_may_stay_or_leave_but_not_deepen(world):
     deep = lean_into_table(world, 0.02)
     assert world.allow_start_contacts(deep, max_depth=0.01)
     world.allow_start_contacts(start, max_depth=0.01)
-    world.set_objects([], HOME14)
+    place(world, [], HOME14)
     assert not world.is_valid(start)

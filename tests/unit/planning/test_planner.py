@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
+from bi3d.planning.holding import set_scene
 from bi3d.planning.rrt import interpolate
 from bi3d.types import Attachment, Pose, Primitive, PrimitiveShape, SceneObjectState
 
@@ -35,7 +36,7 @@ def assert_trajectory_valid(planner, result, objects, ignore=(False, False)):
     assert traj.joint_names == robot.all_joint_names()
     assert traj.times[0] == 0.0 and np.all(np.diff(traj.times) > 0)
     assert traj.positions.shape == (len(traj.times), 18) == traj.velocities.shape
-    planner.world.set_objects(objects, traj.positions[0, :14])
+    set_scene(planner.world, objects, traj.positions[0, :14], planner.world.fingers)
     planner.world.set_ignore_collision(*ignore)
     # Every point of the path interpolated at the checking resolution, and every
     # trajectory point, is collision-free.

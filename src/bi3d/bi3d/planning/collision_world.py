@@ -16,19 +16,10 @@ pass (``performCollisionDetection``), then filter the contact list by the pair r
    Arm-arm and self-collision stay checked. An object held by the other arm is a scene
    object for this rule (a hand-over: the receiving hand reaches into the held item).
 3. Held objects move rigidly with their primary holder's TCP and never collide with the
-   hand, fingers or link7 (``GRASP_LINKS``) of any holder. The sim reports one holder
-   (``SceneObjectState.attached_to``, the primary); at ``set_objects`` the world also
-   infers holding from the geometry at the start configuration (``_infer_holders``):
-   - a closed gripper (a finger more than ``CLOSED_MARGIN`` inside the open width) whose
-     two fingers are both within ``HOLD_DISTANCE`` of a free object holds it (friction
-     grasps the sim does not report);
-   - a closed gripper with any grasp link within ``HOLD_DISTANCE`` of an object another
-     hand holds holds it too (two-handed objects: tray, ball, a hand-over);
-   - of a multi-link object reported held (the sim marks every link of the body with one
-     holder), only the links within ``HOLD_DISTANCE`` of the grasp links of the reported
-     holder or of a closed hand are held, each by the hands touching it (the drawer, not
-     the cabinet it slides in; each end of a rope by its own hand); when no link is that
-     close, every reported link is held by the reported holder.
+   hand, fingers or link7 (``GRASP_LINKS``) of any holder. The world takes the holders it
+   is given (``set_objects``/``set_holders``; by default the one the sim reports,
+   ``SceneObjectState.attached_to``); ``bi3d.planning.holding`` infers the rest (friction
+   and two-handed grasps, the links of a multi-link body a hand really holds).
 4. Start contacts (``allow_start_contacts``): contacts of the robot with objects or the
    table that exist at the start configuration, up to a depth, are allowed along the
    motion as long as that link pair gets no deeper than at the start (plus
@@ -41,6 +32,7 @@ Body names in results: ``left_arm``, ``right_arm``, ``table``, and each object's
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,11 +53,7 @@ ALWAYS_TOUCHING_LINKS = ((6, 8), (9, 10))
 # Links of the hand that hold an object: its contacts with them are grasp, not collision.
 GRASP_LINKS = (6, 7, 8, 9, 10, 11)
 ARM_BODY = {"left": "left_arm", "right": "right_arm"}
-# Holding inference (rule 3): a link within this distance (m) of an object touches it (the
-# sim's own grasp test uses 6 mm), and a gripper whose finger is this far (m) inside its
-# open width is closed.
-HOLD_DISTANCE = 0.006
-CLOSED_MARGIN = 0.002
+REPORTED_ARM = {Attachment.LEFT: "left", Attachment.RIGHT: "right"}
 _FINGERS = robot.URDF_FINGER_JOINT_INDICES
 
 
@@ -85,6 +73,34 @@ def object_group(name: str) -> str:
     return name.split("/", 1)[0]
 
 
+def reported_holders(objects: Sequence[SceneObjectState]) -> dict[str, tuple[str, ...]]:
+    """The holders the sim reports: each attached object by its one ``attached_to`` arm."""
+    return {o.name: (REPORTED_ARM[o.attached_to],) for o in objects
+            if o.attached_to in REPORTED_ARM}
+
+
+def _shape_arrays(obj: SceneObjectState) -> dict[str, list]:
+    """``createCollisionShapeArray`` arguments for an object's primitives."""
+    keys = ("shapeTypes", "halfExtents", "radii", "lengths")
+    kw: dict[str, list] = {k: [] for k in (*keys, "collisionFramePositions",
+                                           "collisionFrameOrientations")}
+    for prim in obj.primitives:
+        d = [float(v) for v in prim.dimensions]
+        if prim.shape == PrimitiveShape.BOX:
+            values = (pb.GEOM_BOX, [v / 2 for v in d[:3]], 0.0, 0.0)
+        elif prim.shape == PrimitiveShape.SPHERE:
+            values = (pb.GEOM_SPHERE, [0.0, 0.0, 0.0], d[0], 0.0)
+        elif prim.shape == PrimitiveShape.CYLINDER:  # dimensions (height, radius)
+            values = (pb.GEOM_CYLINDER, [0.0, 0.0, 0.0], d[1], d[0])
+        else:
+            raise ValueError(f"object {obj.name!r}: unsupported primitive {prim.shape!r}")
+        for k, v in zip(keys, values, strict=True):
+            kw[k].append(v)
+        kw["collisionFramePositions"].append(list(prim.pose.position))
+        kw["collisionFrameOrientations"].append(list(prim.pose.orientation_xyzw))
+    return kw
+
+
 class CollisionWorld:
     """Collision checks of 14-D configurations (left 7 joints, then right 7)."""
 
@@ -93,16 +109,12 @@ class CollisionWorld:
         self.contact_tolerance = float(contact_tolerance)
         self.client = pb.connect(pb.DIRECT)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
-        self.arm_ids: dict[str, int] = {}
-        for arm in robot.ARMS:
-            self.arm_ids[arm] = pb.loadURDF(
-                PANDA_URDF,
-                robot.ARM_BASE_POSITIONS[arm],
-                robot.ARM_BASE_ORIENTATION_XYZW,
-                useFixedBase=True,
-                flags=pb.URDF_USE_SELF_COLLISION,
-                physicsClientId=self.client,
-            )
+        self.arm_ids: dict[str, int] = {
+            arm: pb.loadURDF(PANDA_URDF, robot.ARM_BASE_POSITIONS[arm],
+                             robot.ARM_BASE_ORIENTATION_XYZW, useFixedBase=True,
+                             flags=pb.URDF_USE_SELF_COLLISION, physicsClientId=self.client)
+            for arm in robot.ARMS
+        }
         shape = pb.createCollisionShape(
             pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, physicsClientId=self.client
         )
@@ -127,6 +139,8 @@ class CollisionWorld:
             self._arm_of[arm_id] = arm
         self._arm_bodies = frozenset(self.arm_ids.values())
         self._objects: dict[str, int] = {}
+        self._states: dict[str, SceneObjectState] = {}  # as given to set_objects
+        self._objects_q = np.full(2 * robot.NUM_ARM_JOINTS, np.nan)  # set_objects' q14
         self._group: dict[int, str] = {}  # object body id -> object_group(name)
         # held object body -> holders (primary first); the primary's TCP carries it.
         self._holders: dict[int, tuple[str, ...]] = {}
@@ -135,7 +149,7 @@ class CollisionWorld:
         self._allowed: dict[tuple[int, int, int, int], float] = {}
         self.ignore_collision: dict[str, bool] = {arm: False for arm in robot.ARMS}
         self._q = np.full(2 * robot.NUM_ARM_JOINTS, np.nan)
-        self.check_arm_arm = True
+        self._fingers = np.zeros(4)  # as the URDF loads them (closed)
         self.checks = 0  # number of configurations checked, for benchmarks
 
     # ------------------------------------------------------------------ scene set-up
@@ -149,17 +163,18 @@ class CollisionWorld:
             self.close()
 
     @property
-    def object_names(self) -> list[str]:
-        return list(self._objects)
+    def holders(self) -> dict[str, tuple[str, ...]]:
+        """Held objects by name -> their holders, primary first (as set)."""
+        return {self._names[b]: h for b, h in self._holders.items()}
 
     @property
-    def holders(self) -> dict[str, tuple[str, ...]]:
-        """Held objects by name -> their holders, primary first (after inference)."""
-        return {self._names[b]: h for b, h in self._holders.items()}
+    def fingers(self) -> np.ndarray:
+        """Finger joints (4,) of the last ``set_fingers``."""
+        return self._fingers.copy()
 
     def set_fingers(self, finger_positions: np.ndarray) -> None:
         """Finger joints (4,): left f1 f2, right f1 f2 (m); they stay put while planning."""
-        f = np.asarray(finger_positions, dtype=np.float64).reshape(4)
+        f = self._fingers = np.asarray(finger_positions, dtype=np.float64).reshape(4).copy()
         for i, arm in enumerate(robot.ARMS):
             for k, j in enumerate(_FINGERS):
                 pb.resetJointState(self.arm_ids[arm], j, f[2 * i + k], physicsClientId=self.client)
@@ -168,145 +183,95 @@ class CollisionWorld:
         self.ignore_collision = {"left": bool(left), "right": bool(right)}
 
     def set_objects(
-        self, objects: list[SceneObjectState], q14: np.ndarray, infer_holding: bool = True
+        self,
+        objects: Sequence[SceneObjectState],
+        q14: np.ndarray,
+        holders: Mapping[str, Sequence[str]] | None = None,
     ) -> None:
-        """Replace the scene objects; held ones keep their pose relative to the hand at q14.
+        """Replace the scene objects, with the arms at q14 (14,); clears the start contacts.
 
-        Call ``set_fingers`` first: holding is inferred (module docstring, rule 3) from the
-        fingers and geometry at q14 unless ``infer_holding`` is False. Clears the start
-        contacts of ``allow_start_contacts``.
+        holders: object name -> arms holding it, primary first (rule 3, ``set_holders``);
+        None takes the holders the sim reports (``attached_to``). The planner infers the
+        full holders with ``bi3d.planning.holding``.
         """
         for body in self._objects.values():
             pb.removeBody(body, physicsClientId=self.client)
             del self._names[body]
-        self._objects, self._group, self._holders, self._held = {}, {}, {}, {}
-        self._allowed = {}
-        self._set_arms(np.asarray(q14, dtype=np.float64))
-        reported: dict[int, str] = {}
-        states: dict[int, SceneObjectState] = {}
+        self._objects, self._states, self._group = {}, {}, {}
+        self._holders, self._held, self._allowed = {}, {}, {}
+        self._objects_q = np.asarray(q14, dtype=np.float64).reshape(2 * robot.NUM_ARM_JOINTS)
+        self._set_arms(self._objects_q)
         for obj in objects:
             if obj.name in self._objects or obj.name in ("table", *ARM_BODY.values()):
                 raise ValueError(f"scene object name {obj.name!r} is not unique")
-            body = self._create_object(obj, held=False)
-            self._objects[obj.name] = body
-            self._names[body] = obj.name
-            self._group[body] = object_group(obj.name)
-            states[body] = obj
-            arm = {Attachment.LEFT: "left", Attachment.RIGHT: "right"}.get(obj.attached_to)
-            if arm is not None:
-                reported[body] = arm
-        if infer_holding:
-            holders = self._infer_holders(reported)
-        else:
-            holders = {b: (a,) for b, a in reported.items()}
-        for old_body, hs in holders.items():
-            # Held objects are rebuilt dynamic (mass 1, never stepped) so Bullet checks them
-            # against the static table and objects; static objects skip each other for free.
-            obj = states[old_body]
-            pb.removeBody(old_body, physicsClientId=self.client)
-            del self._names[old_body], self._group[old_body]
-            body = self._create_object(obj, held=True)
-            self._objects[obj.name] = body
-            self._names[body] = obj.name
-            self._group[body] = object_group(obj.name)
-            self._holders[body] = hs
-            t_obj = pose_to_matrix(obj.pose.position, obj.pose.orientation_xyzw)
-            self._held[body] = np.linalg.inv(self._tcp_matrix(hs[0])) @ t_obj
+            self._states[obj.name] = obj
+            self._add_body(obj.name, held=False)
+        self.set_holders(reported_holders(objects) if holders is None else holders)
+
+    def set_holders(self, holders: Mapping[str, Sequence[str]]) -> None:
+        """Declare which objects are held: name -> arms, primary first; the rest are free.
+
+        A held object keeps its pose relative to its primary holder's hand at the q14 of
+        ``set_objects`` and never collides with any holder's grasp links (rule 3).
+        Clears the start contacts of ``allow_start_contacts``.
+        """
+        new: dict[str, tuple[str, ...]] = {}
+        for name, arms in holders.items():
+            arms = tuple(arms)
+            if name not in self._objects:
+                raise ValueError(f"held object {name!r} is not a scene object")
+            if not arms or len(set(arms)) != len(arms) or not set(arms) <= set(robot.ARMS):
+                raise ValueError(f"object {name!r}: holders {arms} must be distinct arms of "
+                                 f"{robot.ARMS}, primary first")
+            new[name] = arms
+        self._allowed = {}
+        self._set_arms(self._objects_q)  # held objects back where set_objects put them
+        for name, body in list(self._objects.items()):
+            if self._holders.get(body) == new.get(name):
+                continue
+            self._holders.pop(body, None)
+            self._held.pop(body, None)
+            pb.removeBody(body, physicsClientId=self.client)
+            del self._names[body], self._group[body]
+            body = self._add_body(name, held=name in new)
+            if name in new:
+                self._holders[body] = new[name]
+                obj = self._states[name]
+                t_obj = pose_to_matrix(obj.pose.position, obj.pose.orientation_xyzw)
+                self._held[body] = np.linalg.inv(self._tcp_matrix(new[name][0])) @ t_obj
         self._q[:] = np.nan  # held objects must be re-placed on the next check
 
-    def _near(self, arm: str, body: int, links: tuple[int, ...]) -> list[bool]:
-        """Per link of ``arm``: within HOLD_DISTANCE of object ``body``."""
+    def _add_body(self, name: str, held: bool) -> int:
+        """Create object ``name`` (from set_objects) at its pose; index it by body id."""
+        obj = self._states[name]
+        # Held objects are dynamic (mass 1, never stepped) so Bullet checks them against the
+        # static table and objects; static objects skip each other for free.
+        body = self._create_object(obj, held=held)
+        self._objects[name] = body
+        self._names[body] = name
+        self._group[body] = object_group(name)
+        return body
+
+    def links_near(
+        self, arm: str, name: str, links: Sequence[int], distance: float
+    ) -> list[bool]:
+        """Per link of ``arm``: within ``distance`` (m) of object ``name``, with the arms at
+        the q14 of ``set_objects`` (a ``holding.NearQuery``)."""
+        if not np.array_equal(self._q, self._objects_q):
+            self._set_arms(self._objects_q)
+        arm_id, body, cid = self.arm_ids[arm], self._objects[name], self.client
         return [
-            bool(
-                pb.getClosestPoints(
-                    self.arm_ids[arm],
-                    body,
-                    HOLD_DISTANCE,
-                    linkIndexA=li,
-                    physicsClientId=self.client,
-                )
-            )
+            bool(pb.getClosestPoints(arm_id, body, distance, linkIndexA=li, physicsClientId=cid))
             for li in links
         ]
 
-    def _closed(self, arm: str) -> bool:
-        f = [
-            pb.getJointState(self.arm_ids[arm], j, physicsClientId=self.client)[0] for j in _FINGERS
-        ]
-        return min(f) < robot.FINGER_OPEN_WIDTH - CLOSED_MARGIN
-
-    def _infer_holders(self, reported: dict[int, str]) -> dict[int, tuple[str, ...]]:
-        """Holders per held object body at the current arms and fingers (rule 3)."""
-        closed = {arm: self._closed(arm) for arm in robot.ARMS}
-        holders: dict[int, list[str]] = {}
-        # Multi-link bodies reported held: keep the links a hand is touching (the reported
-        # holder's, or a closed one's: each hand on its end of a rope), each with its hands.
-        by_group: dict[str, list[int]] = {}
-        for body in reported:
-            by_group.setdefault(self._group[body], []).append(body)
-        for bodies in by_group.values():
-            touching: dict[int, list[str]] = {}
-            for b in bodies if len(bodies) > 1 else ():
-                first = reported[b]
-                arms = (first, *(a for a in robot.ARMS if a != first and closed[a]))
-                hs = [a for a in arms if any(self._near(a, b, GRASP_LINKS))]
-                if hs:
-                    touching[b] = hs
-            holders.update(touching or {b: [reported[b]] for b in bodies})
-        # Friction grasps the sim does not report: a closed gripper with both fingers on it.
-        for body in self._objects.values():
-            if body in holders or self._group[body] in by_group:
-                continue
-            for arm in robot.ARMS:
-                if closed[arm] and all(self._near(arm, body, _FINGERS)):
-                    holders.setdefault(body, []).append(arm)
-        # Two-handed: the other closed hand touching a held object holds it too.
-        for body, hs in holders.items():
-            for arm in robot.ARMS:
-                if arm not in hs and closed[arm] and any(self._near(arm, body, GRASP_LINKS)):
-                    hs.append(arm)
-        return {b: tuple(hs) for b, hs in holders.items()}
-
     def _create_object(self, obj: SceneObjectState, held: bool) -> int:
-        kw: dict[str, list] = {
-            "shapeTypes": [],
-            "halfExtents": [],
-            "radii": [],
-            "lengths": [],
-            "collisionFramePositions": [],
-            "collisionFrameOrientations": [],
-        }
-        for prim in obj.primitives:
-            dims = tuple(float(d) for d in prim.dimensions)
-            if prim.shape == PrimitiveShape.BOX:
-                kw["shapeTypes"].append(pb.GEOM_BOX)
-                kw["halfExtents"].append([d / 2 for d in dims[:3]])
-                kw["radii"].append(0.0)
-                kw["lengths"].append(0.0)
-            elif prim.shape == PrimitiveShape.SPHERE:
-                kw["shapeTypes"].append(pb.GEOM_SPHERE)
-                kw["halfExtents"].append([0.0, 0.0, 0.0])
-                kw["radii"].append(dims[0])
-                kw["lengths"].append(0.0)
-            elif prim.shape == PrimitiveShape.CYLINDER:
-                kw["shapeTypes"].append(pb.GEOM_CYLINDER)
-                kw["halfExtents"].append([0.0, 0.0, 0.0])
-                kw["radii"].append(dims[1])
-                kw["lengths"].append(dims[0])
-            else:
-                raise ValueError(f"object {obj.name!r}: unsupported primitive {prim.shape!r}")
-            kw["collisionFramePositions"].append(list(prim.pose.position))
-            kw["collisionFrameOrientations"].append(list(prim.pose.orientation_xyzw))
         if not obj.primitives:
             raise ValueError(f"object {obj.name!r} has no collision primitives")
-        shape = pb.createCollisionShapeArray(physicsClientId=self.client, **kw)
-        return pb.createMultiBody(
-            1.0 if held else 0.0,
-            shape,
-            basePosition=list(obj.pose.position),
-            baseOrientation=list(obj.pose.orientation_xyzw),
-            physicsClientId=self.client,
-        )
+        shape = pb.createCollisionShapeArray(physicsClientId=self.client, **_shape_arrays(obj))
+        return pb.createMultiBody(1.0 if held else 0.0, shape, basePosition=list(obj.pose.position),
+                                  baseOrientation=list(obj.pose.orientation_xyzw),
+                                  physicsClientId=self.client)
 
     def allow_start_contacts(self, q14: np.ndarray, max_depth: float) -> list[Contact]:
         """Allow the robot's existing contacts at the start q14 (14,) along the motion (rule 4).
@@ -338,12 +303,8 @@ class CollisionWorld:
 
     # ------------------------------------------------------------------ checking
     def _tcp_matrix(self, arm: str) -> np.ndarray:
-        state = pb.getLinkState(
-            self.arm_ids[arm],
-            robot.URDF_TCP_LINK,
-            computeForwardKinematics=True,
-            physicsClientId=self.client,
-        )
+        state = pb.getLinkState(self.arm_ids[arm], robot.URDF_TCP_LINK,
+                                computeForwardKinematics=True, physicsClientId=self.client)
         return pose_to_matrix(np.array(state[4]), np.array(state[5]))
 
     def _set_arms(self, q14: np.ndarray) -> None:
@@ -375,9 +336,7 @@ class CollisionWorld:
         """Pair rules 1-3 of the module docstring; True when the contact is no collision."""
         arm_a, arm_b = body_a in self._arm_bodies, body_b in self._arm_bodies
         if arm_a and arm_b:
-            # arm-arm and self-collision are never ignored by the flags; check_arm_arm=False
-            # is only for the plan-each-arm-alone baseline.
-            return not self.check_arm_arm and body_a != body_b
+            return False  # arm-arm and self-collision are never ignored by the flags
         if arm_a or arm_b:
             arm, link, other = (body_a, link_a, body_b) if arm_a else (body_b, link_b, body_a)
             if self._arm_of[arm] in self._holders.get(other, ()) and link in GRASP_LINKS:
@@ -390,28 +349,24 @@ class CollisionWorld:
             return True  # two links of one object
         return (held_a and self._flagged(body_a)) or (held_b and self._flagged(body_b))
 
-    def _raw_contacts(self, q14: np.ndarray) -> list[tuple]:
-        """PyBullet contact points at q14 that pass the pair rules (any depth)."""
+    def _detect(self, q14: np.ndarray) -> list[tuple]:
+        """All PyBullet contact points at q14, before any rule: one check."""
         self.checks += 1
         if not np.array_equal(q14, self._q):
             self._set_arms(q14)
         pb.performCollisionDetection(physicsClientId=self.client)
-        return [
-            cp
-            for cp in pb.getContactPoints(physicsClientId=self.client)
-            if not self._ignored(cp[1], cp[3], cp[2], cp[4])
-        ]
+        return pb.getContactPoints(physicsClientId=self.client)
+
+    def _raw_contacts(self, q14: np.ndarray) -> list[tuple]:
+        """PyBullet contact points at q14 that pass the pair rules (any depth)."""
+        return [cp for cp in self._detect(q14) if not self._ignored(cp[1], cp[3], cp[2], cp[4])]
 
     def contacts(self, q14: np.ndarray, first_only: bool = False) -> list[Contact]:
         """Penetrating contacts at q14 (14,) after the pair rules; [] when valid."""
         q14 = np.asarray(q14, dtype=np.float64).reshape(2 * robot.NUM_ARM_JOINTS)
-        self.checks += 1
-        if not np.array_equal(q14, self._q):
-            self._set_arms(q14)
-        pb.performCollisionDetection(physicsClientId=self.client)
         found = []
         limit = -self.contact_tolerance
-        for cp in pb.getContactPoints(physicsClientId=self.client):
+        for cp in self._detect(q14):
             if cp[8] >= limit:
                 continue
             if self._allowed and cp[8] >= self._allowed.get(self._key(cp), 0.0):

@@ -21,8 +21,9 @@ from enum import IntEnum
 import numpy as np
 
 from bi3d import robot
-from bi3d.planning.collision_world import CLOSED_MARGIN, CollisionWorld
+from bi3d.planning.collision_world import CollisionWorld
 from bi3d.planning.config import PlannerConfig
+from bi3d.planning.holding import closed_grippers, set_scene
 from bi3d.planning.ik import IKFailure, IKSolution, PandaIK
 from bi3d.planning.rrt import (
     RRTConnectPlanner,
@@ -144,7 +145,7 @@ class BimanualPlanner:
         keypose: TCP targets, gripper open flags and ignore-collision flags per arm.
         objects: the scene's collision objects (held ones with their Attachment; holding the
             sim does not report, e.g. friction or two-handed grasps, is inferred from the
-            fingers, see CollisionWorld).
+            fingers, see bi3d.planning.holding).
         The start may touch objects or the table it already touches (up to
         ``config.start_contact_depth`` deep): the motion may keep or leave those contacts,
         not deepen them. Only arm-arm and self-collision at the start, or deeper contacts,
@@ -284,8 +285,7 @@ class BimanualPlanner:
         """Validate, mirror the scene, check the start, IK: start, goal (14,), fingers (4,)."""
         start, fingers, targets = self._validate(joint_state_14, finger_state, keypose, objects)
         try:
-            self.world.set_fingers(fingers)
-            self.world.set_objects(objects, start)
+            set_scene(self.world, objects, start, fingers)  # holding inferred at the start
         except ValueError as e:
             raise _PlanFailedError(PlanResult(PlanStatusCode.INVALID_INPUT, str(e))) from e
         self.world.set_ignore_collision(*keypose.ignore_collision)
@@ -460,7 +460,7 @@ class BimanualPlanner:
         # wider than half the open width (a 4 cm cube) the measured width reads as "open" to
         # a binary gripper (the sim's threshold), which would drop the object mid-motion;
         # a position-controlled gripper also stops squeezing at its measured width.
-        closed = fingers.reshape(2, 2).min(axis=1) < robot.FINGER_OPEN_WIDTH - CLOSED_MARGIN
+        closed = np.array(list(closed_grippers(fingers).values()))  # left, right
         fingers = np.repeat(np.where(closed, robot.FINGER_CLOSED_WIDTH, robot.FINGER_OPEN_WIDTH), 2)
         f_pos = np.tile(fingers, (len(times), 1))
         f_zero = np.zeros_like(f_pos)
