@@ -1,14 +1,15 @@
 """Benchmark of the bimanual planner against planning each arm alone, on a committed query set.
 
     # regenerate the committed query set (seeded; each query stores a validity-checked path)
-    PYTHONPATH=src .venv/bin/python bench/bench_planning.py --generate
-    # run both planners on it and print the report
-    PYTHONPATH=src .venv/bin/python bench/bench_planning.py
+    python bench/bench_planning.py --generate
+    # run both planners on it and print the report (--queries N: the first N of each kind)
+    python bench/bench_planning.py
 
 Queries: pre-grasps above objects, hand-overs (hands facing each other), crossed arms (each
 hand on the other's side, one high one low), reaching over a wall. Reported: solve rate and
 median / p95 of IK + solve + simplify + parameterise for BimanualPlanner.plan (14-D
-RRTConnect) and plan_decoupled (each arm alone in 7-D, then the pair checked together).
+RRTConnect) and plan_decoupled, the baseline of decoupled_baseline.py (each arm alone in
+7-D, then the pair checked together).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from decoupled_baseline import DecoupledBaseline  # beside this file (on sys.path as a script)
 
 from bi3d import robot
 from bi3d.geometry import matrix_to_quaternion, quaternion_angle
@@ -181,8 +183,18 @@ def generate_queries(seed: int = 0, per_kind: int = 13) -> list[dict]:
     return queries
 
 
-def _load() -> list[dict]:
-    return json.loads(QUERIES.read_text())["queries"]
+def _load(per_kind: int | None = None) -> list[dict]:
+    """The committed queries; with ``per_kind``, only the first that many of each kind."""
+    queries = json.loads(QUERIES.read_text())["queries"]
+    if per_kind is None:
+        return queries
+    seen: dict[str, int] = {}
+    kept = []
+    for q in queries:
+        seen[q["kind"]] = seen.get(q["kind"], 0) + 1
+        if seen[q["kind"]] <= per_kind:
+            kept.append(q)
+    return kept
 
 
 def _ik_report(seed: int = 0, n: int = 100) -> str:
@@ -211,9 +223,10 @@ def _ik_report(seed: int = 0, n: int = 100) -> str:
     )
 
 
-def run(seed: int = 0) -> None:
-    queries = _load()
+def run(seed: int = 0, per_kind: int | None = None) -> None:
+    queries = _load(per_kind)
     planner = BimanualPlanner(PlannerConfig(seed=seed))
+    planners = {"plan": planner.plan, "plan_decoupled": DecoupledBaseline(planner).plan}
     stats: dict[str, dict] = {"plan": {}, "plan_decoupled": {}}
     bad_points: dict[str, list[str]] = {"plan": [], "plan_decoupled": []}
     warm = queries[0]
@@ -221,8 +234,8 @@ def run(seed: int = 0) -> None:
     for q in queries:
         start, fingers = np.array(q["start"]), np.array(q["fingers"])
         kp, objects = _keypose(*_poses(q)), _objects(q)
-        for name in ("plan", "plan_decoupled"):
-            r = getattr(planner, name)(start, fingers, kp, objects)
+        for name, plan in planners.items():
+            r = plan(start, fingers, kp, objects)
             if r.ok:  # every point of the returned trajectory is collision-free
                 planner.world.set_objects(objects, start)
                 planner.world.set_ignore_collision(False, False)
@@ -291,6 +304,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--generate", action="store_true", help="regenerate the committed query set")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--queries", type=int, default=None, metavar="N",
+                    help="run only the first N queries of each kind (a quick check)")
     args = ap.parse_args()
     if args.generate:
         queries = generate_queries(args.seed)
@@ -307,7 +322,7 @@ def main() -> None:
         )
         print(f"wrote {len(queries)} queries to {QUERIES}")
     else:
-        run(args.seed)
+        run(args.seed, args.queries)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,11 @@ class PlannerNode(Node):
                 "joint step between collision checks, rad", 0.001, 0.2),
             velocity_scaling=declare_float(self, "velocity_scaling", 0.5,
                                            "fraction of the Panda velocity limits", 0.01, 1.0),
-            seed=declare_int(self, "seed", 0, "seed of OMPL and IK restarts", 0, 2**31 - 1),
+            # Read-only: OMPL's RNG is process-wide and takes a seed only before its first
+            # sample, so a new seed needs a new process (PlannerConfig.seed).
+            seed=declare_int(self, "seed", 0,
+                             "seed of OMPL (process-wide: set at start only), IK restarts "
+                             "and shortcutting", 0, 2**31 - 1, read_only=True),
         )
         self._planner = BimanualPlanner(self._config)
         self.add_on_set_parameters_callback(self._on_parameters)
@@ -57,7 +61,8 @@ class PlannerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_parameters(self, params) -> SetParametersResult:
-        """Rebuild the planner when a planning parameter changes (validated by PlannerConfig)."""
+        """Rebuild the planner when a planning parameter changes (validated by PlannerConfig;
+        ``seed`` is read-only, so the rebuilt planner keeps the process's OMPL seed)."""
         fields = self._config.to_dict()
         values = {p.name: p.value for p in params if p.name in fields}
         if not values:

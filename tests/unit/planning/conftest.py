@@ -39,6 +39,8 @@ def world() -> CollisionWorld:
 
 @pytest.fixture(scope="module")
 def planner() -> BimanualPlanner:
-    p = BimanualPlanner(PlannerConfig(seed=7, time_budget=2.0))
+    # The default seed, as every other planner of the test process: OMPL's seed is
+    # process-wide, and a planner asking for another one is refused (PlannerConfig.seed).
+    p = BimanualPlanner(PlannerConfig(time_budget=2.0))
     yield p
     p.close()

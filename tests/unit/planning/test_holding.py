@@ -95,8 +95,8 @@ def test_world_takes_the_holders_it_is_given(world):
         world.set_holders({"stick": ("left",)})
         assert world.holders == {"stick": ("left",)}
         assert world.is_valid(HOME14) and world.is_valid(sideways)  # carried
-        world.set_objects([tcp_stick()], HOME14, holders={"stick": ["left"]})
-        assert world.is_valid(sideways)
+        world.set_holders({})  # and free again
+        assert world.collisions(sideways) == [("left_arm", "stick")]
     finally:
         world.set_fingers(OPEN_FINGERS)
         world.set_objects([], HOME14)
@@ -108,6 +108,8 @@ def test_world_takes_the_holders_it_is_given(world):
      ({"stick": ("left", "left")}, "distinct arms"), ({"stick": ("middle",)}, "distinct arms")],
 )
 def test_world_rejects_bad_holders(world, holders, match):
+    world.set_objects([tcp_stick()], HOME14)
     with pytest.raises(ValueError, match=match):
-        world.set_objects([tcp_stick()], HOME14, holders=holders)
+        world.set_holders(holders)
+    assert world.holders == {}  # refused as a whole
     world.set_objects([], HOME14)

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
 from bi3d.planning.holding import set_scene
-from bi3d.planning.rrt import interpolate
+from bi3d.planning.rrt import interpolate, ompl_seed
 from bi3d.types import Attachment, Pose, Primitive, PrimitiveShape, SceneObjectState
 
 REPO = Path(__file__).resolve().parents[3]
@@ -226,6 +226,16 @@ def test_held_object_attachment_in_plan(planner):
 
 
 # ---------------------------------------------------------------- config
+
+
+def test_a_planner_asking_for_another_seed_in_this_process_is_refused(planner):
+    """OMPL takes a seed only before its first sample: a second seed would be ignored, so it
+    is refused with a message that says what to do; the process's own seed is fine."""
+    seed = ompl_seed()
+    assert seed == planner.config.seed  # the first planner of the process set it
+    with pytest.raises(ValueError, match=f"seeded with seed={seed}.*use seed={seed}"):
+        BimanualPlanner(PlannerConfig(seed=seed + 1))
+    BimanualPlanner(PlannerConfig(seed=seed, time_budget=0.5)).close()
 
 
 @pytest.mark.parametrize(

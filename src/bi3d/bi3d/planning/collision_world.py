@@ -17,7 +17,7 @@ pass (``performCollisionDetection``), then filter the contact list by the pair r
    object for this rule (a hand-over: the receiving hand reaches into the held item).
 3. Held objects move rigidly with their primary holder's TCP and never collide with the
    hand, fingers or link7 (``GRASP_LINKS``) of any holder. The world takes the holders it
-   is given (``set_objects``/``set_holders``; by default the one the sim reports,
+   is given (``set_holders``; after ``set_objects``, the one the sim reports,
    ``SceneObjectState.attached_to``); ``bi3d.planning.holding`` infers the rest (friction
    and two-handed grasps, the links of a multi-link body a hand really holds).
 4. Start contacts (``allow_start_contacts``): contacts of the robot with objects or the
@@ -115,18 +115,16 @@ class CollisionWorld:
                              flags=pb.URDF_USE_SELF_COLLISION, physicsClientId=self.client)
             for arm in robot.ARMS
         }
-        shape = pb.createCollisionShape(
-            pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, physicsClientId=self.client
-        )
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS,
+                                        physicsClientId=self.client)
         table_pos = (robot.TABLE_POSITION[0], robot.TABLE_POSITION[1], TABLE_HALF_EXTENTS[2])
-        self.table_id = pb.createMultiBody(
-            0, shape, basePosition=table_pos, physicsClientId=self.client
-        )
-        self._link_names = {
-            j: pb.getJointInfo(self.arm_ids["left"], j, physicsClientId=self.client)[12].decode()
-            for j in range(pb.getNumJoints(self.arm_ids["left"], physicsClientId=self.client))
+        self.table_id = pb.createMultiBody(0, shape, basePosition=table_pos,
+                                           physicsClientId=self.client)
+        left, cid = self.arm_ids["left"], self.client
+        self._link_names = {-1: "panda_link0"} | {
+            j: pb.getJointInfo(left, j, physicsClientId=cid)[12].decode()
+            for j in range(pb.getNumJoints(left, physicsClientId=cid))
         }
-        self._link_names[-1] = "panda_link0"
         for arm_id in self.arm_ids.values():
             for a, b in ALWAYS_TOUCHING_LINKS:
                 pb.setCollisionFilterPair(arm_id, arm_id, a, b, 0, physicsClientId=self.client)
@@ -182,17 +180,11 @@ class CollisionWorld:
     def set_ignore_collision(self, left: bool, right: bool) -> None:
         self.ignore_collision = {"left": bool(left), "right": bool(right)}
 
-    def set_objects(
-        self,
-        objects: Sequence[SceneObjectState],
-        q14: np.ndarray,
-        holders: Mapping[str, Sequence[str]] | None = None,
-    ) -> None:
+    def set_objects(self, objects: Sequence[SceneObjectState], q14: np.ndarray) -> None:
         """Replace the scene objects, with the arms at q14 (14,); clears the start contacts.
 
-        holders: object name -> arms holding it, primary first (rule 3, ``set_holders``);
-        None takes the holders the sim reports (``attached_to``). The planner infers the
-        full holders with ``bi3d.planning.holding``.
+        Held as the sim reports (``attached_to``) until ``set_holders`` says otherwise; the
+        planner infers the full holders with ``bi3d.planning.holding``.
         """
         for body in self._objects.values():
             pb.removeBody(body, physicsClientId=self.client)
@@ -206,7 +198,7 @@ class CollisionWorld:
                 raise ValueError(f"scene object name {obj.name!r} is not unique")
             self._states[obj.name] = obj
             self._add_body(obj.name, held=False)
-        self.set_holders(reported_holders(objects) if holders is None else holders)
+        self.set_holders(reported_holders(objects))
 
     def set_holders(self, holders: Mapping[str, Sequence[str]]) -> None:
         """Declare which objects are held: name -> arms, primary first; the rest are free.
@@ -244,17 +236,20 @@ class CollisionWorld:
     def _add_body(self, name: str, held: bool) -> int:
         """Create object ``name`` (from set_objects) at its pose; index it by body id."""
         obj = self._states[name]
+        if not obj.primitives:
+            raise ValueError(f"object {obj.name!r} has no collision primitives")
+        shape = pb.createCollisionShapeArray(physicsClientId=self.client, **_shape_arrays(obj))
         # Held objects are dynamic (mass 1, never stepped) so Bullet checks them against the
         # static table and objects; static objects skip each other for free.
-        body = self._create_object(obj, held=held)
+        body = pb.createMultiBody(1.0 if held else 0.0, shape, basePosition=list(obj.pose.position),
+                                  baseOrientation=list(obj.pose.orientation_xyzw),
+                                  physicsClientId=self.client)
         self._objects[name] = body
         self._names[body] = name
         self._group[body] = object_group(name)
         return body
 
-    def links_near(
-        self, arm: str, name: str, links: Sequence[int], distance: float
-    ) -> list[bool]:
+    def links_near(self, arm: str, name: str, links: Sequence[int], distance: float) -> list[bool]:
         """Per link of ``arm``: within ``distance`` (m) of object ``name``, with the arms at
         the q14 of ``set_objects`` (a ``holding.NearQuery``)."""
         if not np.array_equal(self._q, self._objects_q):
@@ -264,14 +259,6 @@ class CollisionWorld:
             bool(pb.getClosestPoints(arm_id, body, distance, linkIndexA=li, physicsClientId=cid))
             for li in links
         ]
-
-    def _create_object(self, obj: SceneObjectState, held: bool) -> int:
-        if not obj.primitives:
-            raise ValueError(f"object {obj.name!r} has no collision primitives")
-        shape = pb.createCollisionShapeArray(physicsClientId=self.client, **_shape_arrays(obj))
-        return pb.createMultiBody(1.0 if held else 0.0, shape, basePosition=list(obj.pose.position),
-                                  baseOrientation=list(obj.pose.orientation_xyzw),
-                                  physicsClientId=self.client)
 
     def allow_start_contacts(self, q14: np.ndarray, max_depth: float) -> list[Contact]:
         """Allow the robot's existing contacts at the start q14 (14,) along the motion (rule 4).

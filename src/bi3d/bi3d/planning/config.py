@@ -14,7 +14,11 @@ class PlannerConfig:
     checking_resolution: joint-space step (rad, Euclidean over 14-D) between collision
         checks along every motion; FIELD-NOTES: OMPL's default ~0.19 rad misses thin contacts.
     velocity_scaling, acceleration_scaling: fractions (0, 1] of the Panda's limits.
-    seed: seeds OMPL's RNG, IK restarts and shortcutting; same seed + input = same plan.
+    seed: seeds IK restarts and shortcutting (per call) and OMPL's RNG for RRTConnect.
+        OMPL's RNG is process-wide and takes a seed only before its first sample, so the
+        seed is the process's: the first planner sets it, and a later planner of the same
+        process asking for another seed raises ValueError (rrt.seed_ompl). A fresh process
+        that repeats the same calls repeats the same plans.
     ik_restarts: random restarts per arm after the attempt from the current joints.
     ik_solutions: collision-free-goal attempts: how many IK solutions per arm to try when
         the first goal configuration collides.

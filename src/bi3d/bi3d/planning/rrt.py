@@ -3,9 +3,11 @@
 Paths are ``(K, D)`` arrays of waypoints joined by straight joint-space segments; a segment
 is valid when every point at most ``resolution`` apart (Euclidean, rad) along it is.
 
-OMPL's RNG: ``ou.RNG.setSeed`` only takes effect before the first sample in a process
-(FIELD-NOTES), so the process-wide seed is set once, by the first planner; a process that
-repeats the same calls repeats the same plans. Shortcutting uses its own numpy seed.
+OMPL's RNG is process-wide and ``ou.RNG.setSeed`` only takes effect before the first sample
+(FIELD-NOTES), so the seed is a property of the process: ``seed_ompl`` sets it once (every
+planner calls it with its seed) and refuses a different seed later, instead of silently
+ignoring it. A process that repeats the same calls repeats the same plans. Shortcutting
+uses its own numpy seed per call.
 """
 
 from __future__ import annotations
@@ -21,18 +23,32 @@ import ompl.util as ou
 
 Checker = Callable[[np.ndarray], bool]
 
-_seeded = False
+_process_seed: int | None = None  # the seed OMPL's RNG got in this process
 
 
-def seed_ompl_once(seed: int) -> bool:
-    """Seed OMPL's process-wide RNG if nothing has sampled yet; True when this call did."""
-    global _seeded
-    if _seeded:
-        return False
-    ou.setLogLevel(ou.LOG_WARN)
-    ou.RNG.setSeed(int(seed))
-    _seeded = True
-    return True
+def ompl_seed() -> int | None:
+    """The seed of this process's OMPL RNG, None before the first planner."""
+    return _process_seed
+
+
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's process-wide RNG with ``seed`` (>= 0) before its first sample.
+
+    Again with the same seed: nothing to do. With another seed: ValueError, because OMPL
+    would ignore it (its RNG takes a seed only before sampling) and plans would not be
+    those of the seed asked for.
+    """
+    global _process_seed
+    if _process_seed is None:
+        ou.setLogLevel(ou.LOG_WARN)
+        ou.RNG.setSeed(int(seed) + 1)  # OMPL rejects seed 0
+        _process_seed = int(seed)
+    elif int(seed) != _process_seed:
+        raise ValueError(
+            f"OMPL's random generator was seeded with seed={_process_seed} by the first planner "
+            f"of this process and cannot be re-seeded, so seed={seed} would not be honoured: "
+            f"use seed={_process_seed} for every planner in this process, or a new process"
+        )
 
 
 def _bisection_order(n: int) -> np.ndarray:
@@ -77,11 +93,20 @@ def first_invalid_point(path: np.ndarray, is_valid: Checker, resolution: float) 
 
 
 class RRTConnectPlanner:
-    """OMPL RRTConnect over a box of joint limits, D = len(lower)."""
+    """OMPL RRTConnect over a box of joint limits, D = len(lower).
+
+    ``seed`` goes to ``seed_ompl`` (process-wide; ValueError when it conflicts).
+    """
 
     def __init__(
-        self, lower: np.ndarray, upper: np.ndarray, is_valid: Checker, resolution: float
+        self,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        is_valid: Checker,
+        resolution: float,
+        seed: int,
     ) -> None:
+        seed_ompl(seed)
         self.dim = len(lower)
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         self.space = ob.RealVectorStateSpace(self.dim)

@@ -1,4 +1,5 @@
-"""Time parameterisation of a piecewise-linear joint path within velocity/acceleration limits.
+"""Time parameterisation of a piecewise-linear joint path within velocity/acceleration limits,
+and the gripper phase appended after the arms arrive.
 
 Each segment is traversed rest-to-rest with a trapezoidal (or triangular) profile of the
 path parameter s in [0, 1], shared by all joints: the joints stay on the straight segment
@@ -14,6 +15,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from bi3d import robot
+from bi3d.types import JointTrajectoryData
+
+FINGER_CHANGE = 1e-3  # m: a smaller finger change needs no gripper phase
 
 
 @dataclass(frozen=True)
@@ -113,3 +119,54 @@ def parameterize(path: np.ndarray, vel_limit: np.ndarray, acc_limit: np.ndarray)
         segments.append(seg)
         t0 += seg.duration
     return TimedPath(tuple(segments), path[-1].copy())
+
+
+def with_gripper_phase(
+    times: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    closed: np.ndarray,
+    gripper_open: tuple[bool, bool],
+    gripper_duration: float,
+    sample_period: float,
+) -> JointTrajectoryData:
+    """Arms times (T,), q/qd/qdd (T, 14) -> the trajectory over robot.all_joint_names().
+
+    As in PerAct/RLBench, each gripper holds its current command while the arms move (fully
+    closed where ``closed`` (2,) says so, else open), then moves to ``gripper_open`` in
+    ``gripper_duration`` s with the arms at rest, sampled every ``sample_period`` s.
+    """
+    target = np.repeat(
+        [robot.FINGER_OPEN_WIDTH if o else robot.FINGER_CLOSED_WIDTH for o in gripper_open], 2
+    )
+    # Hold a closed gripper at the closed width, not at the measured one: on an object
+    # wider than half the open width (a 4 cm cube) the measured width reads as "open" to
+    # a binary gripper (the sim's threshold), which would drop the object mid-motion;
+    # a position-controlled gripper also stops squeezing at its measured width.
+    fingers = np.repeat(np.where(closed, robot.FINGER_CLOSED_WIDTH, robot.FINGER_OPEN_WIDTH), 2)
+    f_pos = np.tile(fingers, (len(times), 1))
+    f_zero = np.zeros_like(f_pos)
+    positions = np.hstack([q, f_pos])
+    velocities = np.hstack([qd, f_zero])
+    accelerations = np.hstack([qdd, f_zero])
+    if np.max(np.abs(target - fingers)) > FINGER_CHANGE:
+        n = max(1, int(np.ceil(gripper_duration / sample_period)))
+        s = np.arange(1, n + 1) / n
+        g_times = times[-1] + s * gripper_duration
+        g_f = fingers + s[:, None] * (target - fingers)
+        g_fd = np.tile((target - fingers) / gripper_duration, (n, 1))
+        g_fd[-1] = 0.0
+        arms = np.tile(q[-1], (n, 1))
+        zeros = np.zeros_like(arms)
+        times = np.concatenate([times, g_times])
+        positions = np.vstack([positions, np.hstack([arms, g_f])])
+        velocities = np.vstack([velocities, np.hstack([zeros, g_fd])])
+        accelerations = np.vstack([accelerations, np.zeros((n, positions.shape[1]))])
+    return JointTrajectoryData(
+        joint_names=robot.all_joint_names(),
+        times=times,
+        positions=positions,
+        velocities=velocities,
+        accelerations=accelerations,
+    )
