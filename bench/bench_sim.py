@@ -1,6 +1,6 @@
 """Simulator benchmark: camera render rate, physics rate, expert success per task.
 
-    PYTHONPATH=src python bench/bench_sim.py --seeds 50 --out docs/results/sim.md
+    python bench/bench_sim.py --seeds 50 --out docs/results/sim.md
 """
 
 from __future__ import annotations
@@ -76,8 +76,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--physics-steps", type=int, default=4800)
     ap.add_argument("--out", default="", help="also write a Markdown report here")
     args = ap.parse_args(argv)
-    cmd = "PYTHONPATH=src python bench/bench_sim.py " + " ".join(sys.argv[1:] if argv is None
-                                                                 else argv)
+    cmd = "python bench/bench_sim.py " + " ".join(sys.argv[1:] if argv is None else argv)
     r128 = bench_render(128, args.render_repeats)
     r256 = bench_render(256, args.render_repeats)
     phys = bench_physics(args.physics_steps)

@@ -10,8 +10,9 @@ a keypose runs once the arms have arrived: each gripper holds its current comman
 arms move (fully closed when its fingers are closed, e.g. on a held object; else open),
 then opens or closes at the goal. Every failure comes back as a PlanResult, never raised.
 
-The stages ``prepare``, ``simplify_checked`` and ``trajectory`` are public for planners built
-from the same parts (the plan-each-arm-alone baseline of bench/decoupled_baseline.py).
+``run`` (failures as results) and the stages ``prepare``, ``simplify_checked`` and
+``trajectory`` are public for planners built from the same parts (the plan-each-arm-alone
+baseline of bench/decoupled_baseline.py).
 """
 
 from __future__ import annotations
