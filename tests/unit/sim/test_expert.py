@@ -33,6 +33,17 @@ def test_expert_solves_and_keyposes_match(expert, name, variation, seed):
             assert np.linalg.norm(demo.tcp_poses[f, a, :3] - k.poses[a].position) < 0.01
 
 
+def test_side_grasp_lift_stays_off_the_joint_limits(expert):
+    """pick_plate v1 seed 11: the right side grasp once drove joints 2 and 7 to their limits,
+    where the planner-accurate IK found the grasp only on another branch (a 5 rad wrist
+    swing that knocked the plate off its stand)."""
+    demo = expert.run("pick_plate", 1, 11)
+    assert demo.success, demo.error
+    q = demo.joint_positions[demo.keypose_frames]
+    margin = np.minimum(q - np.tile(robot.JOINT_LOWER, 2), np.tile(robot.JOINT_UPPER, 2) - q)
+    assert margin.min() > 0.05
+
+
 def test_expert_is_reproducible(expert):
     a = expert.run("lift_ball", 1, 5)
     b = expert.run("lift_ball", 1, 5)

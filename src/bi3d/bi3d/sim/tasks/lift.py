@@ -150,7 +150,11 @@ class _SideGraspLift(_LiftTask):
         z = self.grasp_height(p)
         y_in = self.edge_y - self.grip_depth
         left = side_grasp((p[0], p[1] + y_in, z), approach=(0, -1, 0), finger_axis=(0, 0, 1))
-        right = side_grasp((p[0], p[1] - y_in, z), approach=(0, 1, 0), finger_axis=(0, 0, 1))
+        # The right grasp mirrors the left one (y -> -y), so its finger axis is -z: the same
+        # grasp for the symmetric gripper. With +z the right arm reached it with joints 2
+        # and 7 at their limits, where no solution within the limits reaches the grasp to
+        # the planner's IK tolerance (the old 3 mm IK hid it).
+        right = side_grasp((p[0], p[1] - y_in, z), approach=(0, 1, 0), finger_axis=(0, 0, -1))
         kb = KeyposeBuilder(scene)
         kb.add(offset(left, dy=0.1, dz=0.05), offset(right, dy=-0.1, dz=0.05))
         kb.add(offset(left, dy=0.1), offset(right, dy=-0.1))
