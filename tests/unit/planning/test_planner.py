@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation
 
 from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
-from bi3d.planning.rrt import interpolate
+from bi3d.planning.holding import set_scene
+from bi3d.planning.rrt import interpolate, ompl_seed
 from bi3d.types import Attachment, Pose, Primitive, PrimitiveShape, SceneObjectState
 
 REPO = Path(__file__).resolve().parents[3]
@@ -35,7 +36,7 @@ def assert_trajectory_valid(planner, result, objects, ignore=(False, False)):
     assert traj.joint_names == robot.all_joint_names()
     assert traj.times[0] == 0.0 and np.all(np.diff(traj.times) > 0)
     assert traj.positions.shape == (len(traj.times), 18) == traj.velocities.shape
-    planner.world.set_objects(objects, traj.positions[0, :14])
+    set_scene(planner.world, objects, traj.positions[0, :14], planner.world.fingers)
     planner.world.set_ignore_collision(*ignore)
     # Every point of the path interpolated at the checking resolution, and every
     # trajectory point, is collision-free.
@@ -225,6 +226,16 @@ def test_held_object_attachment_in_plan(planner):
 
 
 # ---------------------------------------------------------------- config
+
+
+def test_a_planner_asking_for_another_seed_in_this_process_is_refused(planner):
+    """OMPL takes a seed only before its first sample: a second seed would be ignored, so it
+    is refused with a message that says what to do; the process's own seed is fine."""
+    seed = ompl_seed()
+    assert seed == planner.config.seed  # the first planner of the process set it
+    with pytest.raises(ValueError, match=f"seeded with seed={seed}.*use seed={seed}"):
+        BimanualPlanner(PlannerConfig(seed=seed + 1))
+    BimanualPlanner(PlannerConfig(seed=seed, time_budget=0.5)).close()
 
 
 @pytest.mark.parametrize(
