@@ -27,7 +27,8 @@ def sim() -> BimanualSim:
 
 @pytest.fixture(scope="module")
 def planner() -> BimanualPlanner:
-    p = BimanualPlanner(PlannerConfig(seed=3, time_budget=1.0))
+    # Seed 0 like every other planner in the test process (OMPL seeds once per process).
+    p = BimanualPlanner(PlannerConfig(time_budget=1.0))
     yield p
     p.close()
 

@@ -2,13 +2,13 @@ import numpy as np
 import pytest
 
 from bi3d import robot
-from bi3d.data.keyposes import discover_keyposes
 from bi3d.sim.execution import (
     TrajectoryError,
     TrajectoryErrorCode,
     demo_to_trajectory,
     execute_trajectory,
 )
+from bi3d.sim.expert import STOP_VELOCITY
 from bi3d.sim.tasks import make_task
 from bi3d.types import JointTrajectoryData
 
@@ -25,8 +25,14 @@ def test_expert_solves_and_keyposes_match(expert, name, variation, seed):
     assert demo.joint_positions.shape == (t, 14) and demo.finger_positions.shape == (t, 4)
     assert demo.gripper_open.shape == (t, 2) and demo.tcp_poses.shape == (t, 2, 7)
     assert len(demo.keypose_frames) == len(demo.keyposes)
-    found = discover_keyposes(demo.joint_velocities, demo.gripper_open)
-    assert found == demo.keypose_frames
+    frames = demo.keypose_frames
+    assert frames == sorted(frames) and len(set(frames)) == len(frames) and frames[-1] < t
+    # Each keypose frame is where both arms have stopped, or the first frame of a new
+    # gripper command (the arrival rule execute_segment records).
+    for f in frames:
+        stopped = np.max(np.abs(demo.joint_velocities[f])) < STOP_VELOCITY
+        gripper_changed = f > 0 and bool(np.any(demo.gripper_open[f] != demo.gripper_open[f - 1]))
+        assert stopped or gripper_changed, f
     # The arms really reach every keypose (TCP within 1 cm at its frame).
     for k, f in zip(demo.keyposes, demo.keypose_frames, strict=True):
         for a in range(2):

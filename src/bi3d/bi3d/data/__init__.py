@@ -1,1 +1,2 @@
-"""Demo data: keypose extraction (and, later, bag <-> dataset conversion)."""
+"""Recorded data, ROS-free: MCAP bags through rosbags (``bags``), message decoding
+(``decode``), training samples from episode bags (``demos``) and the topic names (``topics``)."""
