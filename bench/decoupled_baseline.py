@@ -17,7 +17,7 @@ import numpy as np
 from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlanResult, PlanStatusCode, PlanTiming
 from bi3d.planning.collision_world import ARM_BODY, CollisionWorld
-from bi3d.planning.planner import PlanFailedError
+from bi3d.planning.planner import PlanFailedError, Sampled
 from bi3d.planning.rrt import RRTConnectPlanner, first_invalid_point, interpolate, motion_valid
 from bi3d.planning.trajectory import TimedPath, parameterize
 from bi3d.types import BimanualKeyposeData, SceneObjectState
@@ -49,33 +49,8 @@ class DecoupledBaseline:
         objects: Sequence[SceneObjectState],
     ) -> PlanResult:
         """Plan each arm alone, run both at once, check the pair; never raises."""
-        return self.planner.run(
-            lambda timing: self._plan(joint_state_14, finger_state, keypose, objects, timing)
-        )
-
-    def _plan(
-        self,
-        joint_state_14: np.ndarray,
-        finger_state: np.ndarray,
-        keypose: BimanualKeyposeData,
-        objects: Sequence[SceneObjectState],
-        timing: PlanTiming,
-    ) -> PlanResult:
-        p = self.planner
-        start, goal, fingers = p.prepare(joint_state_14, finger_state, keypose, objects, timing)
-        path, sampled = self._motion(start, goal, timing)
-        t = time.perf_counter()
-        traj = p.trajectory(*sampled, fingers, keypose.gripper_open)
-        timing.parameterise += time.perf_counter() - t
-        return PlanResult(
-            PlanStatusCode.NONE,
-            "ok",
-            trajectory=traj,
-            timing=timing,
-            path=path,
-            goal_q=goal,
-            collision_checks=p.world.checks,
-        )
+        return self.planner.plan_with(self._motion, joint_state_14, finger_state, keypose,
+                                      objects)
 
     def _arm_path(
         self, i: int, start: np.ndarray, goal: np.ndarray, timing: PlanTiming
@@ -115,7 +90,7 @@ class DecoupledBaseline:
 
     def _motion(
         self, start: np.ndarray, goal: np.ndarray, timing: PlanTiming
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    ) -> tuple[np.ndarray, Sampled, bool]:
         """Both arms' lone motions run at once from t = 0, the pair checked in 14-D.
         Returns (dense path (M, 14), sampled (times, q, qd, qdd))."""
         p = self.planner
@@ -152,7 +127,7 @@ class DecoupledBaseline:
             for c in range(3)
         )
         timing.parameterise += time.perf_counter() - t
-        return dense, (times, q, qd, qdd)
+        return dense, (times, q, qd, qdd), False
 
     def _arm_checker(self, q7: np.ndarray) -> bool:
         """The 7-D planners' checker: the arm being planned by the current call."""

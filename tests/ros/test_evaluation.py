@@ -14,16 +14,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from bi3d.codes import (
-    EpisodeErrorCode,
-    EpisodeState,
-    EvaluatorErrorCode,
-    Failure,
-    PlanStatusCode,
-    PolicyErrorCode,
-    PolicyState,
-    Stage,
-)
+from bi3d import codes
+from bi3d.codes import EpisodeErrorCode, EpisodeState, Failure, PlanStatusCode, Stage
 from bi3d_msgs.msg import EpisodeStatus, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import conversions as conv
@@ -67,10 +59,10 @@ class ScriptedStack(Node):
     def plan_failed(self, episode_id: str, step: int, code: PlanStatusCode, text: str) -> None:
         self.plan.publish(conv.plan_status_to_msg(code, text, episode_id, step, 0.0, 0.01))
 
-    def policy_failed(self, episode_id: str, step: int, code: PolicyErrorCode,
+    def policy_failed(self, episode_id: str, step: int, code: codes.PolicyErrorCode,
                       text: str) -> None:
         self.policy.publish(conv.policy_status_to_msg(
-            PolicyState.READY, code, text, 0.0, "bi3d", "", episode_id, step))
+            codes.PolicyState.READY, code, text, 0.0, "bi3d", "", episode_id, step))
 
 
 @pytest.fixture(scope="module")
@@ -118,12 +110,13 @@ def test_a_policy_failure_is_attributed_with_its_policy_status_code(stack):
     fake, client = stack
 
     def script(ep: str) -> None:
-        fake.policy_failed(ep, 0, PolicyErrorCode.BAD_OBSERVATION, "depth has NaN")
+        fake.policy_failed(ep, 0, codes.PolicyErrorCode.BAD_OBSERVATION, "depth has NaN")
         fake.end(ep, ERROR, UPSTREAM, "policy failed: depth has NaN")
 
     fake.scripts["policy"] = script
     r = client.run_episode("policy", 0, 1, timeout=30)
-    assert r.failure == Failure(Stage.POLICY, PolicyErrorCode.BAD_OBSERVATION, "depth has NaN")
+    assert r.failure == Failure(Stage.POLICY, codes.PolicyErrorCode.BAD_OBSERVATION,
+                                "depth has NaN")
 
 
 def test_an_upstream_status_arriving_after_the_sim_verdict_is_still_attributed(stack):
@@ -172,7 +165,7 @@ def test_sim_and_evaluator_endings_carry_their_own_codes(stack):
     assert (r.state, r.steps, r.failure) == (EpisodeState.STEP_LIMIT, 25, None)
     r = client.run_episode("nope", 0, 1, timeout=30)
     assert (r.failure.stage, r.failure.code) == (Stage.EVALUATOR,
-                                                 EvaluatorErrorCode.RESET_FAILED)
+                                                 codes.EvaluatorErrorCode.RESET_FAILED)
     assert "unknown task 'nope'" in r.failure.text
     r = client.run_episode("silent", 0, 1, timeout=1.0)
-    assert (r.state, r.failure.code) == (ERROR, EvaluatorErrorCode.EPISODE_TIMEOUT)
+    assert (r.state, r.failure.code) == (ERROR, codes.EvaluatorErrorCode.EPISODE_TIMEOUT)

@@ -10,7 +10,7 @@ import pytest
 
 from bi3d.codes import EpisodeErrorCode, EpisodeState, PlanStatusCode, PolicyErrorCode, Stage
 from bi3d.eval.closed_loop import run_episode
-from bi3d.planning import BimanualPlanner, PlannerConfig, PlanResult
+from bi3d.planning import PlanResult
 from bi3d.sim.config import CameraConfig, SceneConfig
 from bi3d.sim.env import BimanualSim
 from bi3d.types import BimanualKeyposeData, ObservationData, Pose
@@ -23,14 +23,6 @@ def sim() -> BimanualSim:
     s = BimanualSim(SceneConfig(cameras=CameraConfig(image_size=64, names=("front",))))
     yield s
     s.close()
-
-
-@pytest.fixture(scope="module")
-def planner() -> BimanualPlanner:
-    # Seed 0 like every other planner in the test process (OMPL seeds once per process).
-    p = BimanualPlanner(PlannerConfig(time_budget=1.0))
-    yield p
-    p.close()
 
 
 def hold_still(obs: ObservationData) -> BimanualKeyposeData:

@@ -8,20 +8,8 @@ from enum import IntEnum
 
 import pytest
 
-from bi3d.codes import (
-    ENDED_STATES,
-    STAGE_CODES,
-    EpisodeErrorCode,
-    EpisodeState,
-    EvaluatorErrorCode,
-    Failure,
-    PlanStatusCode,
-    PolicyErrorCode,
-    PolicyState,
-    Stage,
-    name_of,
-    to_code,
-)
+from bi3d import codes
+from bi3d.codes import EpisodeState, Failure, PlanStatusCode, PolicyErrorCode, Stage
 from bi3d.data.bags import interface_dir
 from bi3d.types import Attachment
 
@@ -29,9 +17,9 @@ from bi3d.types import Attachment
 # without that prefix. Every constant of every shipped .msg must be covered.
 ENUMS: dict[tuple[str, str], type[IntEnum]] = {
     ("EpisodeStatus", "STATE_"): EpisodeState,
-    ("EpisodeStatus", ""): EpisodeErrorCode,
+    ("EpisodeStatus", ""): codes.EpisodeErrorCode,
     ("PlanStatus", ""): PlanStatusCode,
-    ("PolicyStatus", "STATE_"): PolicyState,
+    ("PolicyStatus", "STATE_"): codes.PolicyState,
     ("PolicyStatus", ""): PolicyErrorCode,
     ("SceneObject", "ATTACHED_"): Attachment,
 }
@@ -75,9 +63,10 @@ def test_every_constant_equals_the_enum_member_of_its_name_and_vice_versa(enum):
 
 
 def test_each_stage_reports_in_its_own_enum():
-    assert dict(STAGE_CODES) == {Stage.POLICY: PolicyErrorCode, Stage.PLANNER: PlanStatusCode,
-                                 Stage.SIM: EpisodeErrorCode, Stage.EVALUATOR: EvaluatorErrorCode}
-    for enum in STAGE_CODES.values():  # what to_code falls back to, and what is no failure
+    assert dict(codes.STAGE_CODES) == {
+        Stage.POLICY: PolicyErrorCode, Stage.PLANNER: PlanStatusCode,
+        Stage.SIM: codes.EpisodeErrorCode, Stage.EVALUATOR: codes.EvaluatorErrorCode}
+    for enum in codes.STAGE_CODES.values():  # what to_code falls back to, and what is no failure
         assert enum.NONE == 0 and enum["UNKNOWN"] == 99
 
 
@@ -98,15 +87,15 @@ def test_failure_refuses_a_code_that_would_lose_its_meaning():
     with pytest.raises(TypeError, match="PlanStatusCode"):
         Failure(Stage.PLANNER, 2)
     with pytest.raises(ValueError, match="NONE is not a failure"):
-        Failure(Stage.SIM, EpisodeErrorCode.NONE)
+        Failure(Stage.SIM, codes.EpisodeErrorCode.NONE)
 
 
 def test_unknown_values_map_to_unknown_and_names_to_a_default():
-    assert to_code(PlanStatusCode, 3) is PlanStatusCode.GOAL_IN_COLLISION
-    assert to_code(PlanStatusCode, 42) is PlanStatusCode.UNKNOWN
-    assert name_of(EpisodeState, 3) == "STEP_LIMIT" and name_of(EpisodeState, 42) == "?"
+    assert codes.to_code(PlanStatusCode, 3) is PlanStatusCode.GOAL_IN_COLLISION
+    assert codes.to_code(PlanStatusCode, 42) is PlanStatusCode.UNKNOWN
+    assert codes.name_of(EpisodeState, 3) == "STEP_LIMIT" and codes.name_of(EpisodeState, 42) == "?"
 
 
 def test_ended_states():
-    assert {s for s in EpisodeState if s.ended} == ENDED_STATES == {
+    assert {s for s in EpisodeState if s.ended} == codes.ENDED_STATES == {
         EpisodeState.SUCCESS, EpisodeState.STEP_LIMIT, EpisodeState.ERROR}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bi3d import robot
-from bi3d.planning import BimanualPlanner, CollisionWorld, PlannerConfig
+from bi3d.planning import CollisionWorld
 from bi3d.types import BimanualKeyposeData, Pose
 
 HOME14 = np.concatenate([robot.JOINT_HOME, robot.JOINT_HOME])
@@ -35,12 +35,3 @@ def world() -> CollisionWorld:
     w.set_fingers(OPEN_FINGERS)
     yield w
     w.close()
-
-
-@pytest.fixture(scope="module")
-def planner() -> BimanualPlanner:
-    # The default seed, as every other planner of the test process: OMPL's seed is
-    # process-wide, and a planner asking for another one is refused (PlannerConfig.seed).
-    p = BimanualPlanner(PlannerConfig(time_budget=2.0))
-    yield p
-    p.close()

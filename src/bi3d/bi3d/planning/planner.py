@@ -43,6 +43,8 @@ from bi3d.planning.validation import LOWER14, UPPER14, InvalidInputError, Target
 from bi3d.types import BimanualKeyposeData, JointTrajectoryData, SceneObjectState
 
 N = robot.NUM_ARM_JOINTS
+# A time-parameterised path sampled at the control period: times (T,), q, qd, qdd (T, 14).
+Sampled = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 @dataclass
@@ -86,6 +88,10 @@ class PlanResult:
     @property
     def duration(self) -> float:
         return float(self.trajectory.times[-1]) if self.trajectory is not None else 0.0
+
+
+# A motion stage: (start (14,), goal (14,), timing) -> (path (K, 14), sampled, direct).
+Motion = Callable[[np.ndarray, np.ndarray, "PlanTiming"], tuple[np.ndarray, Sampled, bool]]
 
 
 class PlanFailedError(Exception):
@@ -139,19 +145,32 @@ class BimanualPlanner:
         give START_IN_COLLISION.
         Returns a PlanResult whose trajectory has joint_names = robot.all_joint_names().
         """
-        return self.run(lambda timing: self._plan(joint_state_14, finger_state, keypose,
-                                                  objects, timing))
+        return self.plan_with(self._checked_motion, joint_state_14, finger_state, keypose,
+                              objects)
 
-    def run(self, stages: Callable[[PlanTiming], PlanResult]) -> PlanResult:
-        """``stages(timing)`` with fresh timing and check counts; never raises.
+    def plan_with(
+        self,
+        motion: Motion,
+        joint_state_14: np.ndarray,
+        finger_state: np.ndarray,
+        keypose: BimanualKeyposeData,
+        objects: Sequence[SceneObjectState],
+    ) -> PlanResult:
+        """``plan`` with another motion stage (e.g. a benchmark's baseline); never raises.
 
-        A PlanFailedError becomes its result (with the timing and checks so far), any other
-        exception an UNKNOWN result: a planner bug must not take the node down.
+        Validation, scene, start check and IK goal (``prepare``), then ``motion(start, goal,
+        timing)`` -> (path (K, 14), (times, q, qd, qdd) sampled, direct), then the trajectory
+        with its gripper phase (``solved``). A PlanFailedError raised anywhere becomes its
+        result (with the timing and checks so far), any other exception an UNKNOWN result:
+        a planner bug must not take the node down.
         """
         timing = PlanTiming()
         self.world.checks = 0
         try:
-            return stages(timing)
+            start, goal, fingers = self.prepare(joint_state_14, finger_state, keypose, objects,
+                                                timing)
+            path, sampled, direct = motion(start, goal, timing)
+            return self.solved(sampled, fingers, keypose, path, goal, timing, direct)
         except PlanFailedError as f:
             f.result.timing = timing
             f.result.collision_checks = self.world.checks
@@ -164,16 +183,11 @@ class BimanualPlanner:
             )
 
     # ------------------------------------------------------------------ stages
-    def _plan(
-        self,
-        joint_state_14: np.ndarray,
-        finger_state: np.ndarray,
-        keypose: BimanualKeyposeData,
-        objects: Sequence[SceneObjectState],
-        timing: PlanTiming,
-    ) -> PlanResult:
+    def _checked_motion(
+        self, start: np.ndarray, goal: np.ndarray, timing: PlanTiming
+    ) -> tuple[np.ndarray, Sampled, bool]:
+        """The product motion: straight line or RRTConnect, simplified, every sample checked."""
         cfg = self.config
-        start, goal, fingers = self.prepare(joint_state_14, finger_state, keypose, objects, timing)
         # Thin obstacles can slip between checks ~resolution apart (a 2 cm wall vs. a hand
         # moving ~4 cm per 0.04 rad); every output point is checked too, and a motion
         # failing that is planned again at a quarter of the resolution.
@@ -192,18 +206,8 @@ class BimanualPlanner:
                     goal_q=goal,
                 )
             )
-        traj = self.trajectory(*sampled, fingers, keypose.gripper_open)
         timing.parameterise += time.perf_counter() - t
-        return PlanResult(
-            PlanStatusCode.NONE,
-            "ok",
-            trajectory=traj,
-            timing=timing,
-            path=path,
-            goal_q=goal,
-            direct=direct,
-            collision_checks=self.world.checks,
-        )
+        return path, sampled, direct
 
     def _motion(
         self, start: np.ndarray, goal: np.ndarray, res: float, fine: bool, timing: PlanTiming
@@ -359,19 +363,26 @@ class BimanualPlanner:
             )
         )
 
-    def trajectory(
+    def solved(
         self,
-        times: np.ndarray,
-        q: np.ndarray,
-        qd: np.ndarray,
-        qdd: np.ndarray,
+        sampled: Sampled,
         fingers: np.ndarray,
-        gripper_open: tuple[bool, bool],
-    ) -> JointTrajectoryData:
-        """Arms: times (T,), q/qd/qdd (T, 14); fingers (4,) measured. The trajectory over
-        robot.all_joint_names(), with the gripper phase after arrival (with_gripper_phase)."""
+        keypose: BimanualKeyposeData,
+        path: np.ndarray,
+        goal: np.ndarray,
+        timing: PlanTiming,
+        direct: bool = False,
+    ) -> PlanResult:
+        """The successful result of a motion: ``sampled`` = (times (T,), q, qd, qdd (T, 14))
+        of the arms, ``fingers`` (4,) measured at the start. The trajectory runs over
+        robot.all_joint_names(), with the keypose's gripper phase after arrival
+        (with_gripper_phase); building it counts as time parameterisation."""
+        t = time.perf_counter()
         closed = np.array(list(closed_grippers(fingers).values()))  # left, right
         cfg = self.config
-        return with_gripper_phase(
-            times, q, qd, qdd, closed, gripper_open, cfg.gripper_duration, cfg.sample_period
-        )
+        trajectory = with_gripper_phase(*sampled, closed, keypose.gripper_open,
+                                        cfg.gripper_duration, cfg.sample_period)
+        timing.parameterise += time.perf_counter() - t
+        return PlanResult(PlanStatusCode.NONE, "ok", trajectory=trajectory, timing=timing,
+                          path=path, goal_q=goal, direct=direct,
+                          collision_checks=self.world.checks)
