@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -226,7 +227,9 @@ def _ik_report(seed: int = 0, n: int = 100) -> str:
 def run(seed: int = 0, per_kind: int | None = None) -> None:
     queries = _load(per_kind)
     planner = BimanualPlanner(PlannerConfig(seed=seed))
-    planners = {"plan": planner.plan, "plan_decoupled": DecoupledBaseline(planner).plan}
+    baseline = DecoupledBaseline(planner)
+    planners = {"plan": planner.plan,
+                "plan_decoupled": partial(planner.plan_with, baseline.motion)}
     stats: dict[str, dict] = {"plan": {}, "plan_decoupled": {}}
     bad_points: dict[str, list[str]] = {"plan": [], "plan_decoupled": []}
     warm = queries[0]

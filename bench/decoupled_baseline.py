@@ -10,7 +10,7 @@ FIELD-NOTES). It is not part of the product planner; it reuses the planner's sta
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 
@@ -20,7 +20,6 @@ from bi3d.planning.collision_world import ARM_BODY, CollisionWorld
 from bi3d.planning.planner import PlanFailedError, Sampled
 from bi3d.planning.rrt import RRTConnectPlanner, first_invalid_point, interpolate, motion_valid
 from bi3d.planning.trajectory import TimedPath, parameterize
-from bi3d.types import BimanualKeyposeData, SceneObjectState
 
 N = robot.NUM_ARM_JOINTS
 ARM_PAIR = frozenset(ARM_BODY.values())
@@ -32,7 +31,9 @@ def valid_ignoring_the_other_arm(world: CollisionWorld, q14: np.ndarray) -> bool
 
 
 class DecoupledBaseline:
-    """``plan`` with the same inputs and PlanResult as ``BimanualPlanner.plan``."""
+    """The baseline's motion stage: ``planner.plan_with(baseline.motion, ...)`` takes the
+    same inputs and gives the same PlanResult as ``BimanualPlanner.plan``; only the motion
+    differs (each arm planned alone, both run at once, the pair checked); never raises."""
 
     def __init__(self, planner: BimanualPlanner) -> None:
         self.planner = planner
@@ -40,17 +41,6 @@ class DecoupledBaseline:
         # The 7-D planners' checker is fixed at construction; each call routes it to the
         # arm being planned, with the other arm at that call's start.
         self._arm_check: Callable[[np.ndarray], bool] = lambda q7: True
-
-    def plan(
-        self,
-        joint_state_14: np.ndarray,
-        finger_state: np.ndarray,
-        keypose: BimanualKeyposeData,
-        objects: Sequence[SceneObjectState],
-    ) -> PlanResult:
-        """Plan each arm alone, run both at once, check the pair; never raises."""
-        return self.planner.plan_with(self._motion, joint_state_14, finger_state, keypose,
-                                      objects)
 
     def _arm_path(
         self, i: int, start: np.ndarray, goal: np.ndarray, timing: PlanTiming
@@ -88,7 +78,7 @@ class DecoupledBaseline:
         timing.parameterise += time.perf_counter() - t
         return timed
 
-    def _motion(
+    def motion(
         self, start: np.ndarray, goal: np.ndarray, timing: PlanTiming
     ) -> tuple[np.ndarray, Sampled, bool]:
         """Both arms' lone motions run at once from t = 0, the pair checked in 14-D.
