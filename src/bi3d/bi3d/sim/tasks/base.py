@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from functools import cache
 from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bi3d.geometry import pose_to_matrix
-from bi3d.robot import TABLE_TOP_HEIGHT
+from bi3d.planning.ik import PandaIK
+from bi3d.robot import ARMS, JOINT_HOME, TABLE_TOP_HEIGHT
 from bi3d.sim.scene import BimanualScene
 from bi3d.types import BimanualKeyposeData, Pose, PrimitiveShape, SceneObjectState
 
@@ -69,6 +71,29 @@ def distance_to_objects(point: np.ndarray, objects: list[SceneObjectState]) -> f
     return float(best)
 
 
+# IK restarts for the reachability check: placements the expert's own IK reaches from home
+# in a few attempts; a target that needs more is treated as out of reach.
+REACH_RESTARTS = 6
+
+
+@cache
+def _reach_ik(arm: str) -> PandaIK:
+    return PandaIK(arm)
+
+
+def unreachable_keyposes(keyposes: list[BimanualKeyposeData]) -> list[tuple[int, str]]:
+    """(keypose index, arm) of every target the planner's IK cannot reach within the joint
+    limits (seeded from home, ``REACH_RESTARTS`` restarts); [] when all are reachable."""
+    out = []
+    for k, kp in enumerate(keyposes):
+        for arm, pose in zip(ARMS, kp.poses, strict=True):
+            sol = _reach_ik(arm).solve(pose.position, pose.orientation_xyzw, JOINT_HOME,
+                                       REACH_RESTARTS, seed=k)
+            if not sol.ok:
+                out.append((k, arm))
+    return out
+
+
 def label_contact_keyposes(keyposes: list[BimanualKeyposeData], start_open: tuple[bool, bool],
                            objects: list[SceneObjectState],
                            margin: float = CONTACT_MARGIN) -> list[BimanualKeyposeData]:
@@ -124,6 +149,9 @@ class Task(ABC):
     name: ClassVar[str]
     num_variations: ClassVar[int]
     settle_frames: ClassVar[int] = 20
+    # Resamples of a placement whose expert keyposes the arms cannot reach (rejection on IK,
+    # as the benchmark's randomisation asks) before reset gives up.
+    max_placements: ClassVar[int] = 40
 
     def __init__(self) -> None:
         self.scene: BimanualScene | None = None
@@ -139,11 +167,19 @@ class Task(ABC):
                              f"got {variation}")
         self.scene, self.variation, self.seed = scene, int(variation), int(seed)
         self.rng = np.random.default_rng([self.seed, self.variation])
-        scene.build()
-        self.build(scene)
-        for _ in range(self.settle_frames):
-            scene.step_frame()
-        scene.frame = 0
+        for _ in range(self.max_placements):
+            scene.build()
+            self.build(scene)
+            for _ in range(self.settle_frames):
+                scene.step_frame()
+            scene.frame = 0
+            unreachable = unreachable_keyposes(self.expert_keyposes(scene))
+            if not unreachable:
+                break
+        else:
+            raise RuntimeError(
+                f"{self.name} v{variation} seed {seed}: no placement in {self.max_placements} "
+                f"draws puts every expert keypose in reach (last: {unreachable[:3]})")
         templates = self.instruction_templates(variation)
         self.instruction = templates[int(self.rng.integers(len(templates)))]
         return self.instruction

@@ -1,0 +1,109 @@
+"""The benchmark protocol in one place (ROS-free): tasks, seeds, episodes, limits, cameras.
+
+Modelled on PerAct2 (RLBench2): 100 training demos per task, 25 evaluation episodes per
+task from fixed seeds, 25 keyposes per episode, one multi-task model. Training and
+evaluation seeds are disjoint and published here; every success number bi3d reports comes
+from ``episodes(EVAL_SEEN)`` (or ``EVAL_UNSEEN``), never from seeds an expert, task or model
+was tuned on. Tune on ``TRAIN`` only.
+
+Variations cycle per task: episode i of a split uses the split's i-th seed and variation
+``variations[i % len(variations)]``, so every variation is evaluated. A task's
+``unseen_variations`` (held-out colours or objects, as VLMbench holds out colours) never
+appear in ``TRAIN``; ``EVAL_UNSEEN`` evaluates exactly them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from bi3d.sim.tasks import TASKS
+from bi3d.types import CAMERA_NAMES
+
+
+class Split(StrEnum):
+    """Which episodes: training demos, evaluation on seen or on held-out variations."""
+
+    TRAIN = "train"
+    EVAL_SEEN = "eval"
+    EVAL_UNSEEN = "eval_unseen"
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode of the protocol: (task, variation, seed) reproduces it exactly."""
+
+    task: str
+    variation: int
+    seed: int
+    split: Split
+
+
+# Published averages over the PerAct2 benchmark's tasks (success %, their papers), shown
+# beside bi3d's numbers; they were measured in RLBench2/CoppeliaSim, not in this simulator.
+PUBLISHED_AVERAGES: dict[str, float] = {
+    "PerAct²": 16.8,
+    "Bi3D Diffuser Actor": 59.3,
+    "3D FlowMatch Actor": 85.1,
+}
+
+
+@dataclass(frozen=True)
+class BenchmarkProtocol:
+    """A benchmark: its tasks, disjoint seed ranges per split and how episodes run."""
+
+    name: str
+    tasks: tuple[str, ...]
+    train_seeds: range = range(0, 100)  # 100 demos per task (PerAct2)
+    eval_seeds: range = range(100_000, 100_025)  # 25 episodes per task (PerAct2)
+    unseen_seeds: range = range(200_000, 200_025)
+    keypose_limit: int = 25
+    cameras: tuple[str, ...] = CAMERA_NAMES
+    image_size: int = 128
+    published: dict[str, float] = field(default_factory=lambda: dict(PUBLISHED_AVERAGES))
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if unknown:
+            raise ValueError(f"unknown tasks {unknown}; valid: {sorted(TASKS)}")
+        ranges = (self.train_seeds, self.eval_seeds, self.unseen_seeds)
+        for i, a in enumerate(ranges):
+            for b in ranges[i + 1:]:
+                if set(a) & set(b):
+                    raise ValueError(f"seed ranges {a} and {b} overlap: splits must be disjoint")
+
+    def seeds(self, split: Split) -> range:
+        return {Split.TRAIN: self.train_seeds, Split.EVAL_SEEN: self.eval_seeds,
+                Split.EVAL_UNSEEN: self.unseen_seeds}[Split(split)]
+
+    def variations(self, task: str, split: Split) -> tuple[int, ...]:
+        """The variations ``split`` cycles through for ``task`` (empty: none, e.g. a task
+        without held-out variations has no unseen split)."""
+        cls = TASKS[task]
+        unseen = tuple(sorted(set(getattr(cls, "unseen_variations", ()))))
+        if Split(split) == Split.EVAL_UNSEEN:
+            return unseen
+        return tuple(v for v in range(cls.num_variations) if v not in unseen)
+
+    def episodes(self, split: Split, tasks: tuple[str, ...] | list[str] | None = None,
+                 count: int | None = None) -> list[EpisodeSpec]:
+        """The split's episodes task by task, ``count`` per task (default: every seed of
+        the split: 100 demos, or 25 evaluation episodes)."""
+        out: list[EpisodeSpec] = []
+        for task in tasks or self.tasks:
+            if task not in self.tasks:
+                raise ValueError(f"task {task!r} is not in benchmark {self.name!r}")
+            variations = self.variations(task, split)
+            if not variations:
+                continue
+            seeds = self.seeds(split)
+            n = len(seeds) if count is None else count
+            if n > len(seeds):
+                raise ValueError(f"{split} has {len(seeds)} seeds per task, asked for {n}")
+            out += [EpisodeSpec(task, variations[i % len(variations)], seeds[i], Split(split))
+                    for i in range(n)]
+        return out
+
+
+PERACT2 = BenchmarkProtocol(name="peract2", tasks=tuple(sorted(TASKS)))
+BENCHMARKS: dict[str, BenchmarkProtocol] = {PERACT2.name: PERACT2}
