@@ -38,7 +38,9 @@ def summarize(results: list[EpisodeResult]) -> dict:
     }
 
 
-def markdown_table(summary: dict, title: str) -> str:
+def markdown_table(summary: dict, title: str, published: dict[str, float] | None = None) -> str:
+    """The per-task table; ``published`` ({method: average success %}) adds rows below the
+    average for reference (measured elsewhere, e.g. in RLBench2, as their captions say)."""
     lines = [f"## {title}", "",
              "| task | success | episodes | mean steps | " + " | ".join(
                  f"{s} s/ep" for s in STAGES) + " | failures |",
@@ -49,6 +51,9 @@ def markdown_table(summary: dict, title: str) -> str:
                      f"{t['mean_steps']:.1f} | {secs} | {_counts(t['failure_counts'])} |")
     lines.append(f"| **average** | **{100 * summary['average_success_rate']:.1f}%** | "
                  f"{summary['episodes']} | | " + " | " * (len(STAGES) - 1) + " | |")
+    for method, rate in (published or {}).items():
+        lines.append(f"| *{method} (published average)* | *{rate:.1f}%* | | | "
+                     + " | " * (len(STAGES) - 1) + " | |")
     return "\n".join(lines) + "\n"
 
 
@@ -58,8 +63,11 @@ def _counts(counts: dict[str, int]) -> str:
 
 
 def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
-                 command: str = "") -> dict:
-    """Write results.json, results.md and success.png into ``out_dir``; returns the summary."""
+                 command: str = "", published: dict[str, float] | None = None) -> dict:
+    """Write results.json, results.md and success.png into ``out_dir``; returns the summary.
+
+    ``published`` ({method: average success %}) is drawn as reference lines on the chart and
+    listed under the table."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -70,8 +78,9 @@ def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
     summary = summarize(results)
     (out / "results.json").write_text(json.dumps(
         {"title": title, "command": command, "summary": summary,
+         "published_averages": published or {},
          "episodes": [r.to_dict() for r in results]}, indent=2))
-    text = markdown_table(summary, title)
+    text = markdown_table(summary, title, published)
     if command:
         text = f"{text}\nProduced by:\n\n```bash\n{command}\n```\n"
     (out / "results.md").write_text(text)
@@ -81,10 +90,13 @@ def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
     ax.bar(names, rates, color="tab:blue")
     ax.axhline(100 * summary["average_success_rate"], color="tab:red", linestyle="--",
                label=f"average {100 * summary['average_success_rate']:.1f}%")
+    for (method, rate), style in zip((published or {}).items(), (":", "-.", (0, (1, 3))),
+                                     strict=False):
+        ax.axhline(rate, color="grey", linestyle=style, label=f"{method} {rate:.1f}% (published)")
     ax.set_ylim(0, 105)
     ax.set_ylabel("success (%)")
     ax.set_title(title)
-    ax.legend(loc="lower right")
+    ax.legend(loc="lower right", fontsize="small")
     plt.setp(ax.get_xticklabels(), rotation=30, ha="right")
     fig.tight_layout()
     fig.savefig(out / "success.png", dpi=120)
