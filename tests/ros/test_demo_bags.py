@@ -4,6 +4,7 @@ pair each observation with the expert keypose that answers it."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from bi3d.data.bags import bag_metadata, bag_topics
 from bi3d.data.demos import load_demo_samples, read_episode_samples
@@ -39,3 +40,27 @@ def test_generate_demos_cli_writes_bags_that_read_back_as_samples(tmp_path, caps
     assert generate_demos.main(["--tasks", "lift_ball", "--episodes", "2", "--workers", "1",
                                 "--image-size", "64", "--out", str(tmp_path)]) == 0
     assert "skipping 2 episodes" in capsys.readouterr().out
+
+
+def test_protocol_train_split_gives_the_benchmarks_training_episodes(tmp_path):
+    from bi3d.eval.benchmark import PERACT2, Split
+
+    jobs = generate_demos.protocol_jobs("peract2", "train", ["lift_ball"], None, 64, tmp_path)
+    expected = PERACT2.episodes(Split.TRAIN, ["lift_ball"])
+    assert [(j.task, j.variation, j.seed) for j in jobs] == \
+        [(e.task, e.variation, e.seed) for e in expected]
+    assert len(jobs) == 100 and not set(j.seed for j in jobs) & set(PERACT2.eval_seeds)
+    with pytest.raises(SystemExit):  # the protocol fixes seeds: no --seed-start beside it
+        generate_demos.parse_args(["--protocol", "train", "--seed-start", "5",
+                                   "--out", str(tmp_path)])
+
+
+def test_evaluate_runs_the_protocols_evaluation_episodes():
+    from bi3d.eval.benchmark import PERACT2, Split
+    from bi3d_ros.tools import evaluate
+
+    args = evaluate.parse_args(["--benchmark", "peract2", "--tasks", "push_box", "--out", "x"])
+    assert evaluate.episodes_to_run(args) == [
+        (e.task, e.variation, e.seed) for e in PERACT2.episodes(Split.EVAL_SEEN, ["push_box"])]
+    plain = evaluate.parse_args(["--tasks", "push_box", "--episodes", "2", "--out", "x"])
+    assert evaluate.episodes_to_run(plain) == [("push_box", 0, 100_000), ("push_box", 0, 100_001)]

@@ -6,6 +6,11 @@ seconds per stage, and a bar chart PNG. Seeds start at ``--seed-start`` (default
 so they never overlap the demo seeds a checkpoint was trained on.
 
     bi3d_evaluate --tasks lift_ball push_box --episodes 5 --out runs/eval
+    bi3d_evaluate --benchmark peract2 --tasks lift_ball --out runs/eval   # protocol episodes
+
+With ``--benchmark`` the episodes are the protocol's (``bi3d.eval.benchmark``: evaluation
+seeds, variations cycling, 25 per task unless ``--episodes``), the same ones
+``bi3d_benchmark`` runs in process, and the table lists the published averages.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from bi3d.eval.benchmark import BENCHMARKS, Split
 from bi3d.eval.report import markdown_table, write_report
 from bi3d.sim.tasks import TASKS
 from bi3d_ros.dds import apply_network_defaults
@@ -28,21 +34,37 @@ EVAL_SEED_START = 100_000
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", default=sorted(TASKS), choices=sorted(TASKS),
+    parser.add_argument("--tasks", nargs="+", choices=sorted(TASKS),
                         metavar="TASK", help="tasks to evaluate (default: all)")
-    parser.add_argument("--episodes", type=int, default=5, help="episodes per task")
+    parser.add_argument("--episodes", type=int,
+                        help="episodes per task (default 5; with --benchmark the split's)")
     parser.add_argument("--variation", type=int, default=0, help="task variation")
     parser.add_argument("--seed-start", type=int, default=EVAL_SEED_START,
                         help="first seed; episode i of a task uses seed-start + i")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
     parser.add_argument("--out", type=Path, required=True, help="report directory")
     parser.add_argument("--title", default="closed-loop evaluation")
+    parser.add_argument("--benchmark", choices=sorted(BENCHMARKS),
+                        help="run this benchmark's protocol episodes (seeds, variations)")
+    parser.add_argument("--split", default=Split.EVAL_SEEN.value,
+                        choices=[Split.EVAL_SEEN.value, Split.EVAL_UNSEEN.value],
+                        help="with --benchmark: which evaluation split")
     parser.add_argument("--require-recorder", action="store_true",
                         help="wait until the recorder subscribes before the first episode")
     args = parser.parse_args(argv)
-    if args.episodes < 1:
+    if args.episodes is not None and args.episodes < 1:
         parser.error("--episodes must be >= 1")
     return args
+
+
+def episodes_to_run(args: argparse.Namespace) -> list[tuple[str, int, int]]:
+    """(task, variation, seed) of every episode: the protocol's, or seeds from seed-start."""
+    if args.benchmark:
+        protocol = BENCHMARKS[args.benchmark]
+        return [(e.task, e.variation, e.seed)
+                for e in protocol.episodes(Split(args.split), args.tasks, args.episodes)]
+    return [(t, args.variation, args.seed_start + i)
+            for t in args.tasks or sorted(TASKS) for i in range(args.episodes or 5)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -62,9 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     try:
         client.wait_for_stack(timeout=120.0, require_recorder=args.require_recorder)
-        jobs = [(t, i) for t in args.tasks for i in range(args.episodes)]
-        for task, i in tqdm(jobs, desc="episodes", unit="ep"):
-            result = client.run_episode(task, args.variation, args.seed_start + i, args.timeout)
+        for task, variation, seed in tqdm(episodes_to_run(args), desc="episodes", unit="ep"):
+            result = client.run_episode(task, variation, seed, args.timeout)
             results.append(result)
             # Enum names (SUCCESS, planner:IK_FAILED, ...) first, the text for people after.
             failure = result.failure
@@ -81,8 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     if not results:
         return 1
     command = "bi3d_evaluate " + shlex.join(argv if argv is not None else sys.argv[1:])
-    summary = write_report(results, args.out, args.title, command)
-    print(markdown_table(summary, args.title))
+    published = BENCHMARKS[args.benchmark].published if args.benchmark else None
+    summary = write_report(results, args.out, args.title, command, published)
+    print(markdown_table(summary, args.title, published))
     print(f"report: {args.out / 'results.md'}, {args.out / 'success.png'}")
     return 0
 

@@ -5,6 +5,11 @@ the task unless ``--variation`` fixes it. Episodes run in parallel processes (on
 simulator each) with a progress bar; the throughput is printed at the end.
 
     bi3d_generate_demos --tasks lift_ball push_box --episodes 20 --out data/demos
+    bi3d_generate_demos --protocol train --out data/demos/train    # the standard 100-demo set
+
+``--protocol SPLIT`` takes the episodes of the benchmark protocol (``bi3d.eval.benchmark``,
+``--benchmark``, default peract2): ``train`` is every task's 100 training seeds with their
+variations cycling (held-out variations excluded); ``--tasks`` and ``--episodes`` narrow it.
 """
 
 from __future__ import annotations
@@ -100,12 +105,27 @@ def make_jobs(tasks: list[str], episodes: int, seed_start: int, variation: int |
     return jobs
 
 
+def protocol_jobs(benchmark: str, split: str, tasks: list[str] | None, episodes: int | None,
+                  image_size: int, out_dir: Path) -> list[DemoJob]:
+    """The jobs of a benchmark split: its (task, variation, seed) triples, in its order."""
+    from bi3d.eval.benchmark import BENCHMARKS, Split
+
+    return [DemoJob(e.task, e.variation, e.seed, image_size, str(out_dir))
+            for e in BENCHMARKS[benchmark].episodes(Split(split), tasks, episodes)]
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    from bi3d.eval.benchmark import BENCHMARKS, Split
+
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", default=sorted(TASKS), choices=sorted(TASKS),
-                        metavar="TASK", help="tasks (default: all)")
-    parser.add_argument("--episodes", type=int, default=10, help="episodes per task")
+    parser.add_argument("--tasks", nargs="+", choices=sorted(TASKS),
+                        metavar="TASK", help="tasks (default: all, or the benchmark's)")
+    parser.add_argument("--episodes", type=int,
+                        help="episodes per task (default 10, or the split's with --protocol)")
+    parser.add_argument("--protocol", choices=[s.value for s in Split],
+                        help="take the episodes of this split of the benchmark protocol")
+    parser.add_argument("--benchmark", default="peract2", choices=sorted(BENCHMARKS))
     parser.add_argument("--seed-start", type=int, default=TRAIN_SEED_START)
     parser.add_argument("--variation", type=int, default=None,
                         help="fix the variation (default: seed %% number of variations)")
@@ -113,7 +133,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--out", type=Path, required=True, help="folder for the bags")
     args = parser.parse_args(argv)
-    if args.episodes < 1 or args.workers < 1:
+    if args.protocol and (args.seed_start != TRAIN_SEED_START or args.variation is not None):
+        parser.error("--protocol fixes seeds and variations: drop --seed-start/--variation")
+    if (args.episodes is not None and args.episodes < 1) or args.workers < 1:
         parser.error("--episodes and --workers must be >= 1")
     return args
 
@@ -121,8 +143,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    jobs = make_jobs(args.tasks, args.episodes, args.seed_start, args.variation,
-                     args.image_size, args.out)
+    if args.protocol:
+        try:
+            jobs = protocol_jobs(args.benchmark, args.protocol, args.tasks, args.episodes,
+                                 args.image_size, args.out)
+        except ValueError as err:
+            print(f"error: {err}")
+            return 2
+    else:
+        jobs = make_jobs(args.tasks or sorted(TASKS), args.episodes or 10, args.seed_start,
+                         args.variation, args.image_size, args.out)
+    tasks = sorted({j.task for j in jobs})
     existing = []
     for j in jobs:
         path = args.out / bag_name(j.task, j.variation, j.seed)
@@ -147,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     ok = sum(o.success for o in outcomes)
     print(f"{len(outcomes)} demos ({ok} successful) in {minutes:.2f} min: "
           f"{len(outcomes) / max(minutes, 1e-9):.1f} demos/min with {args.workers} workers")
-    for task in args.tasks:
+    for task in tasks:
         mine = [o for o in outcomes if o.job.task == task]
         if mine:
             print(f"  {task}: {sum(o.success for o in mine)}/{len(mine)} successful")
