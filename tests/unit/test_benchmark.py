@@ -82,3 +82,14 @@ def test_cli_writes_the_table_beside_the_published_rows(tmp_path):
 def test_cli_refuses_an_agent_that_is_neither_expert_nor_file(tmp_path):
     with pytest.raises(SystemExit):
         main(["--agent", str(tmp_path / "missing.pt"), "--out", str(tmp_path)])
+
+
+def test_reset_pictures_render_one_panel_per_episode(tmp_path):
+    from bi3d.sim.render_resets import render_resets
+
+    out = tmp_path / "resets.png"
+    render_resets(str(out), ["push_box"], resets=2, image_size=128)
+    import matplotlib.image
+
+    h, w = matplotlib.image.imread(out).shape[:2]
+    assert w > 1.5 * h  # two panels side by side
