@@ -12,9 +12,10 @@ from bi3d.sim.expert import STOP_VELOCITY
 from bi3d.sim.tasks import make_task
 from bi3d.types import JointTrajectoryData
 
-# Fast representatives: both-arm lift, both-arm push, hand-over, articulation.
+# Fast representatives: both-arm lift, both-arm push, hand-over, articulation (buttons side
+# by side, pressed at once; and one behind the other, pressed in turn).
 CASES = [("lift_tray", 0, 0), ("push_box", 1, 2), ("handover_item_easy", 2, 1),
-         ("push_buttons", 0, 3)]
+         ("push_buttons", 0, 3), ("push_buttons", 24, 24)]
 
 
 @pytest.mark.parametrize(("name", "variation", "seed"), CASES)

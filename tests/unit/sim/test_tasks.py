@@ -3,11 +3,14 @@ import pybullet as pb
 import pytest
 from scipy.spatial.transform import Rotation
 
+from bi3d.eval.benchmark import PERACT2, Split
 from bi3d.robot import TABLE_TOP_HEIGHT
 from bi3d.sim.bodies import link_pose
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks import TASKS, fridge, make_task
+from bi3d.sim.tasks.push import BUTTON_COLOURS
 from bi3d.sim.tasks.rope import SEGMENTS
+from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
 
 REQUIRED = {"lift_tray", "lift_ball", "push_box", "pick_laptop"}
 
@@ -89,38 +92,141 @@ def test_lift_success_needs_the_full_rise_and_a_level_object(scene, name):
         assert not task.success(scene), f"a {task.obj} tilted 25 degrees is not level"
 
 
+def _box_frame(task) -> tuple[np.ndarray, np.ndarray]:
+    """The box's push axis and its left side at reset (unit vectors in world x, y)."""
+    yaw = task.placement.yaw
+    axis = np.array([np.cos(yaw), np.sin(yaw)])
+    return axis, np.array([-axis[1], axis[0]])
+
+
 @pytest.mark.parametrize("variation", [0, 1, 2])
-def test_push_box_success_needs_the_box_in_its_own_area(scene, variation):
+def test_push_box_success_needs_the_box_in_its_area(scene, variation):
     task = make_task("push_box")
     task.reset(scene, variation, seed=3)
     z = scene.body_pose("box").position[2]
-    tx, ty = task.target
-    _place(scene, "box", (tx + 0.035, ty, z))
+    target = np.asarray(task.target)
+    axis, side = _box_frame(task)
+    _place(scene, "box", (*(target + 0.035 * axis), z))
     assert task.success(scene)
-    _place(scene, "box", (tx - 0.06, ty, z))
+    _place(scene, "box", (*(target - 0.06 * axis), z))
     assert not task.success(scene), "pushed 6 cm short of the area"
-    other = task.targets[(variation + 1) % len(task.targets)][1]
-    _place(scene, "box", (tx, ty - task.targets[variation][1] + other, z))
-    assert not task.success(scene), "the box in another colour's area"
+    _place(scene, "box", (*(target + 0.06 * side), z))
+    assert not task.success(scene), "pushed 6 cm beside the area"
+    _place(scene, "box", (*task.placement.xy, z))
+    assert not task.success(scene), "not pushed at all"
 
 
-@pytest.mark.parametrize("variation", [0, 1, 2])
+def test_push_box_is_placed_over_the_workspace_turned_and_the_area_ahead_of_it(scene):
+    task = make_task("push_box")
+    xs, ys, yaws = [], [], []
+    for seed in range(10):
+        task.reset(scene, seed % task.num_variations, seed)
+        pl = task.placement
+        assert WORKSPACE_X[0] <= pl.x <= WORKSPACE_X[1]
+        assert WORKSPACE_Y[0] <= pl.y <= WORKSPACE_Y[1]
+        assert abs(pl.yaw) <= np.deg2rad(10.0)
+        # The box stands turned by the placement's yaw, its area push_distance ahead of it
+        # along the box's own axis, turned with it.
+        for body in ("box", "target"):
+            yaw = Rotation.from_quat(scene.body_pose(body).orientation_xyzw).as_euler("ZYX")[0]
+            assert abs(yaw - pl.yaw) < np.deg2rad(1.0), body
+        axis, _ = _box_frame(task)
+        assert np.allclose(task.target, pl.xy + task.push_distance * axis)
+        assert np.allclose(scene.body_pose("target").position[:2], task.target)
+        xs.append(pl.x)
+        ys.append(pl.y)
+        yaws.append(pl.yaw)
+    # The spread is the workspace's, not a few centimetres around one spot.
+    assert np.ptp(xs) > 0.15 and np.ptp(ys) > 0.2
+    assert min(yaws) < np.deg2rad(-3.0) and max(yaws) > np.deg2rad(3.0)
+
+
+def test_push_box_expert_pushes_along_the_box_axis(scene):
+    task = make_task("push_box")
+    task.reset(scene, 0, seed=0)  # a placement turned by -9 degrees
+    assert abs(task.placement.yaw) > np.deg2rad(5.0)
+    axis, side = _box_frame(task)
+    kps = task.expert_keyposes(scene)
+    for arm in range(2):
+        start, end = kps[1].poses[arm].position[:2], kps[2].poses[arm].position[:2]
+        stroke = end - start
+        # Along the box's axis as it stands after settling (within 0.1 degree of placed).
+        assert abs(stroke @ side) < 2e-3 * np.linalg.norm(stroke) and stroke @ axis > 0.15
+    # The hands sit on the box's back face, one each side of its midline.
+    rel = [kps[1].poses[a].position[:2] - task.placement.xy for a in range(2)]
+    assert rel[0] @ side > 0.05 > -0.05 > rel[1] @ side
+    assert all(r @ axis < -task.size[0] / 2 for r in rel)
+
+
+def _press(scene, task, depths: dict[str, float]) -> bool:
+    """Set every button's cap to ``depths[colour]`` x its travel (0: up) and ask success."""
+    for c in task.colours_of(task.variation):
+        _set_joint(scene, f"button_{c}", "cap", -depths.get(c, 0.0) * task.travel)
+    return task.success(scene)
+
+
+@pytest.mark.parametrize("variation", [0, 1, 2, 29])
 def test_push_buttons_success_needs_exactly_the_named_pair_pressed(scene, variation):
     task = make_task("push_buttons")
     task.reset(scene, variation, seed=4)
-    want = [task.colours[i] for i in task.pairs[variation]]
-    (other,) = set(task.colours) - set(want)
+    want = task.named(variation)
+    (other,) = set(task.colours_of(variation)) - set(want)
+    assert _press(scene, task, {want[0]: 0.7, want[1]: 0.7})
+    assert not _press(scene, task, {want[0]: 1.0, want[1]: 0.5}), "one only half pressed"
+    assert not _press(scene, task, {want[0]: 1.0}), "one named button left up"
+    assert not _press(scene, task, {want[0]: 1.0, other: 1.0}), "the distractor instead"
+    assert not _press(scene, task, dict.fromkeys(task.colours_of(variation), 1.0)), \
+        "the distractor pressed as well"
 
-    def press(depths: dict[str, float]) -> bool:
-        for c in task.colours:
-            _set_joint(scene, "buttons", f"button_{c}", -depths.get(c, 0.0) * task.travel)
-        return task.success(scene)
 
-    assert press({want[0]: 0.7, want[1]: 0.7})
-    assert not press({want[0]: 1.0, want[1]: 0.5}), "one button only half pressed"
-    assert not press({want[0]: 1.0}), "one button left up"
-    assert not press({want[0]: 1.0, other: 1.0}), "the wrong pair"
-    assert not press(dict.fromkeys(task.colours, 1.0)), "all three buttons"
+def test_push_buttons_language_alone_decides_which_two(scene):
+    """The three variations of a colour combination show the same buttons and name
+    different pairs: only the instruction tells which button is the distractor."""
+    task = make_task("push_buttons")
+    for t in range(0, task.num_variations, 3):
+        vs = range(t, t + 3)
+        assert len({task.colours_of(v) for v in vs}) == 1
+        pairs = {frozenset(task.named(v)) for v in vs}
+        assert len(pairs) == 3
+    for v in (0, 1, 2, 25):
+        instr = task.reset(scene, v, seed=9)
+        names = {n.removeprefix("button_") for n in scene.bodies}
+        assert names == set(task.colours_of(v))  # the distractor is in the scene
+        (other,) = names - set(task.named(v))
+        words = instr.split()
+        assert all(c in words for c in task.named(v)) and other not in words
+
+
+def test_push_buttons_are_placed_apart_inside_the_workspace(scene):
+    task = make_task("push_buttons")
+    seen = []
+    half = np.hypot(*task.base_size[:2]) / 2
+    for seed in range(8):
+        task.reset(scene, seed, seed)
+        xy = [scene.body_pose(f"button_{c}").position[:2] for c in task.colours_of(seed)]
+        for i, p in enumerate(xy):
+            assert WORKSPACE_X[0] + half <= p[0] <= WORKSPACE_X[1] - half
+            assert WORKSPACE_Y[0] + half <= p[1] <= WORKSPACE_Y[1] - half
+            assert all(np.linalg.norm(p - q) >= task.min_distance for q in xy[:i])
+        seen.extend(xy)
+    seen = np.array(seen)
+    assert np.ptp(seen[:, 0]) > 0.2 and np.ptp(seen[:, 1]) > 0.35
+
+
+def test_push_buttons_holds_out_colour_combinations_for_the_unseen_split():
+    task = make_task("push_buttons")
+    assert task.num_variations == 3 * len(task.triples)
+    unseen = set(PERACT2.variations("push_buttons", Split.EVAL_UNSEEN))
+    assert unseen == set(task.unseen_variations) and unseen
+    train = PERACT2.variations("push_buttons", Split.TRAIN)
+    assert not unseen & set(train)
+    train_triples = {frozenset(task.colours_of(v)) for v in train}
+    unseen_triples = {frozenset(task.colours_of(v)) for v in unseen}
+    assert not train_triples & unseen_triples  # combinations never shown in training
+    # ... of colours that training shows: all 18 of them.
+    assert set().union(*train_triples) == set(BUTTON_COLOURS) and len(BUTTON_COLOURS) == 18
+    assert len(set(task.triples)) == len(task.triples)
+    assert all(len(set(t)) == 3 for t in task.triples)
 
 
 @pytest.mark.parametrize("name", ["handover_item_easy", "handover_item"])
