@@ -1,7 +1,7 @@
 """``bi3d_generate_demos``: scripted-expert demos, one MCAP bag per episode.
 
-Each episode (task, variation, seed) is reproducible: variation = seed % variations of
-the task unless ``--variation`` fixes it. Episodes run in parallel processes (one
+Each episode (task, variation, seed) is reproducible: the variation cycles with the seed
+over the task's training variations (held-out ones excluded) unless ``--variation`` fixes it. Episodes run in parallel processes (one
 simulator each) with a progress bar; the throughput is printed at the end.
 
     bi3d_generate_demos --tasks lift_ball push_box --episodes 20 --out data/demos
@@ -95,12 +95,15 @@ def record_demo(job: DemoJob) -> DemoOutcome:
 
 def make_jobs(tasks: list[str], episodes: int, seed_start: int, variation: int | None,
               image_size: int, out_dir: Path) -> list[DemoJob]:
+    """Seeds from ``seed_start``; the variation cycles over the task's training variations
+    (its held-out ``unseen_variations`` never become demos) unless ``variation`` fixes it."""
     jobs = []
     for task in tasks:
-        n_var = make_task(task).num_variations
+        held_out = set(getattr(TASKS[task], "unseen_variations", ()))
+        train = [v for v in range(make_task(task).num_variations) if v not in held_out]
         for i in range(episodes):
             seed = seed_start + i
-            var = seed % n_var if variation is None else variation
+            var = train[seed % len(train)] if variation is None else variation
             jobs.append(DemoJob(task, var, seed, image_size, str(out_dir)))
     return jobs
 
