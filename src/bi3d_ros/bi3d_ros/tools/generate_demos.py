@@ -1,8 +1,9 @@
 """``bi3d_generate_demos``: scripted-expert demos, one MCAP bag per episode.
 
 Each episode (task, variation, seed) is reproducible: the variation cycles with the seed
-over the task's training variations (held-out ones excluded) unless ``--variation`` fixes it. Episodes run in parallel processes (one
-simulator each) with a progress bar; the throughput is printed at the end.
+over the task's training variations (held-out ones excluded) unless ``--variation`` fixes
+it. Episodes run in parallel processes (one simulator each) with a progress bar; the
+throughput is printed at the end.
 
     bi3d_generate_demos --tasks lift_ball push_box --episodes 20 --out data/demos
     bi3d_generate_demos --protocol train --out data/demos/train    # the standard 100-demo set
