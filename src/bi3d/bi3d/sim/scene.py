@@ -20,8 +20,16 @@ from bi3d.types import Attachment, JointStateData, Pose, SceneObjectState
 
 ARM_FORCES = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 _FINGER_LINKS = robot.URDF_FINGER_JOINT_INDICES
-_GRASP_SETTLE_FRAMES = 16  # frames after a close command before a grasp is attached
+_GRASP_SETTLE_FRAMES = 16  # frames after a close command before a weld may form
 _GRASP_DISTANCE = 0.006  # m between a finger and an object that counts as touching
+# Finger closing directions in the hand frame: finger joint 1 sits at +y and closes
+# towards -y, finger joint 2 mirrors it (panda.urdf joint axes 0 1 0 and 0 -1 0).
+_FINGER_SIDES = (1.0, -1.0)
+# A finger "squeezes" a body when the body-to-finger contact normal points at least this
+# much (cosine) along the finger's outward side: the body lies between the fingers rather
+# than beside them (two fingers resting on the outside of a ball both touch it, but
+# squeeze nothing). cos 60 deg leaves room for round bodies and slightly tilted grasps.
+_SQUEEZE_COS = 0.5
 
 
 class BimanualScene:
@@ -68,6 +76,7 @@ class BimanualScene:
         self.arm_ids = (ids[0], ids[1])
         self._gripper_open = [True, True]
         self._grasp_countdown = [-1, -1]
+        self._weld_watch = [False, False]  # per arm: closed and settled, looking for welds
         self._attached: list[dict[str, int]] = [{}, {}]  # per arm: body name -> constraint
         self.frame = 0
         self.reset_arms(np.tile(robot.JOINT_HOME, 2))
@@ -133,6 +142,7 @@ class BimanualScene:
         if open_:
             self.release(arm)
             self._grasp_countdown[arm] = -1
+            self._weld_watch[arm] = False
         elif self._gripper_open[arm]:
             self._grasp_countdown[arm] = _GRASP_SETTLE_FRAMES
         self._gripper_open[arm] = bool(open_)
@@ -156,7 +166,11 @@ class BimanualScene:
             if self._grasp_countdown[a] > 0:
                 self._grasp_countdown[a] -= 1
                 if self._grasp_countdown[a] == 0:
-                    self._try_attach(a)
+                    self._weld_watch[a] = True
+            if self._weld_watch[a]:
+                # Every frame while closed: a big or off-centre body may reach the second
+                # finger only after the first one has pushed it a little.
+                self._try_attach(a)
 
     # ----------------------------------------------------------------------- reading
     def joint_positions(self) -> np.ndarray:
@@ -226,19 +240,46 @@ class BimanualScene:
                                     physicsClientId=self.client)) > 0
             for li in _FINGER_LINKS)
 
+    def squeezing(self, arm: int, body: str) -> bool:
+        """Whether both fingers of ``arm`` touch ``body`` from either side of it.
+
+        Each finger must be within ``_GRASP_DISTANCE`` of the body with the contact normal
+        (body to finger) pointing along that finger's outward side: the body is between
+        the fingers. Says nothing about the gripper command (``holding`` adds that).
+        """
+        c, rid, bid = self.client, self.arm_ids[arm], self.bodies[body].body_id
+        hand = pb.getLinkState(rid, robot.URDF_HAND_LINK, computeForwardKinematics=True,
+                               physicsClientId=c)
+        y_hand = np.array(pb.getMatrixFromQuaternion(hand[5])).reshape(3, 3)[:, 1]
+        for li, side in zip(_FINGER_LINKS, _FINGER_SIDES, strict=True):
+            pts = pb.getClosestPoints(rid, bid, _GRASP_DISTANCE, linkIndexA=li,
+                                      physicsClientId=c)
+            if not any(float(np.dot(p[7], y_hand)) * side >= _SQUEEZE_COS for p in pts):
+                return False
+        return True
+
     def holding(self, arm: int, body: str) -> bool:
-        """True when ``arm`` holds ``body``: attached, or closed with both fingers on it."""
-        if body in self._attached[arm]:
-            return True
-        return (not self._gripper_open[arm]) and all(self.touching(arm, body))
+        """True when ``arm`` holds ``body``: its gripper is commanded closed (closing or
+        closed) and either both fingers squeeze the body (``squeezing``) or the body is
+        welded to the hand. Welds form under the same rule (``_try_attach``) or by an
+        explicit ``attach``, which closes the gripper; an open gripper never holds."""
+        if self._gripper_open[arm]:
+            return False
+        return body in self._attached[arm] or self.squeezing(arm, body)
 
     def attached(self, arm: int) -> list[str]:
         """Names of bodies fixed to ``arm``'s hand by an attach constraint."""
         return list(self._attached[arm])
 
     def _try_attach(self, arm: int) -> None:
+        """Weld the bodies ``arm`` holds by the grasp rule, if welding applies to them.
+
+        "auto" welds only bodies whose spec asks for the fallback (``attach_on_grasp``:
+        bodies friction cannot hold); "attach" welds any graspable body; "friction" never
+        welds. Either way both fingers must squeeze the body: one finger never welds.
+        """
         mode = self.config.grasp_mode
-        if mode == "friction":
+        if mode == "friction" or self._gripper_open[arm]:
             return
         for name, body in self.bodies.items():
             spec = body.spec
@@ -246,12 +287,17 @@ class BimanualScene:
                 continue
             if mode == "auto" and not spec.attach_on_grasp:
                 continue
-            touch = self.touching(arm, name)
-            if any(touch):
+            if self.squeezing(arm, name):
                 self.attach(arm, name)
 
     def attach(self, arm: int, body: str) -> None:
-        """Fix ``body`` (the link a finger touches, else its base) to ``arm``'s hand."""
+        """Fix ``body`` (the link a finger touches, else its base) to ``arm``'s hand.
+
+        A weld stands for a closed hand, so this also commands the gripper closed (tests
+        use it to set a held state directly); opening the gripper removes the weld.
+        """
+        if self._gripper_open[arm]:
+            self.set_gripper(arm, False)
         c, rid, b = self.client, self.arm_ids[arm], self.bodies[body]
         link = self._touched_link(arm, b)
         hand = pb.getLinkState(rid, robot.URDF_HAND_LINK, computeForwardKinematics=True,
