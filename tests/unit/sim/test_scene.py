@@ -12,6 +12,8 @@ def test_config_errors_say_how_to_fix():
         CameraConfig(image_size=100)
     with pytest.raises(ValueError, match="valid names"):
         CameraConfig(names=("top",))
+    with pytest.raises(ValueError, match="twice"):
+        CameraConfig(names=("front", "front"))
     with pytest.raises(ValueError, match="tiny"):
         CameraConfig(renderer="vulkan")
     with pytest.raises(ValueError, match="grasp_mode"):

@@ -1,7 +1,8 @@
-"""Five posed RGB-D cameras and depth back-projection.
+"""Five posed RGB-D cameras (six with the optional overhead one) and depth back-projection.
 
 Poses are optical frames (x right, y down, z forward) in world. Fixed cameras look at the
-shared workspace; wrist cameras ride on each hand (``robot.URDF_HAND_LINK``) looking along
+shared workspace (the overhead one straight down, image up = +x, right = the right arm);
+wrist cameras ride on each hand (``robot.URDF_HAND_LINK``) looking along
 the approach axis. Depth is metric distance along the optical axis.
 """
 
@@ -20,7 +21,12 @@ FIXED_CAMERAS: dict[str, tuple[tuple[float, float, float], tuple[float, float, f
     "front": ((1.45, 0.0, 1.35), (0.45, 0.0, 0.72)),
     "left_shoulder": ((0.05, 0.75, 1.35), (0.6, 0.0, 0.65)),
     "right_shoulder": ((0.05, -0.75, 1.35), (0.6, 0.0, 0.65)),
+    # Optional (config.OPTIONAL_CAMERAS): 1.1 m above the table over the workspace centre,
+    # so 55 deg take in the table top from one arm base to the other (about 1.1 m square).
+    "overhead": ((0.475, 0.0, 1.75), (0.475, 0.0, 0.625)),
 }
+# Image-up direction where the default (world z) is parallel to the view axis.
+FIXED_CAMERA_UP: dict[str, tuple[float, float, float]] = {"overhead": (1.0, 0.0, 0.0)}
 FIXED_FOV_DEG = 55.0
 WRIST_FOV_DEG = 75.0
 # Wrist camera in the hand frame: behind the fingers, offset along hand x, looking along z.
@@ -77,7 +83,7 @@ class Cameras:
     def pose(self, name: str) -> Pose:
         """Optical-frame pose of camera ``name`` in world, now."""
         if name in FIXED_CAMERAS:
-            return look_at(*FIXED_CAMERAS[name])
+            return look_at(*FIXED_CAMERAS[name], up=FIXED_CAMERA_UP.get(name, (0.0, 0.0, 1.0)))
         arm = {"left_wrist": 0, "right_wrist": 1}[name]
         st = pb.getLinkState(self.scene.arm_ids[arm], robot.URDF_HAND_LINK,
                              computeForwardKinematics=True, physicsClientId=self.scene.client)

@@ -7,6 +7,11 @@ from dataclasses import dataclass, field
 from bi3d.types import CAMERA_NAMES
 
 RENDERERS = ("tiny", "opengl")
+# Views a config may add to the default five: "overhead", PerAct2's sixth camera, looks
+# straight down at the workspace. Off by default: every camera costs a render per
+# observation (docs/results/sim_bridge.md) and the shipped models take five.
+OPTIONAL_CAMERAS: tuple[str, ...] = ("overhead",)
+ALL_CAMERAS: tuple[str, ...] = CAMERA_NAMES + OPTIONAL_CAMERAS
 GRASP_MODES = ("auto", "friction", "attach")
 
 
@@ -14,7 +19,9 @@ GRASP_MODES = ("auto", "friction", "attach")
 class CameraConfig:
     """Which cameras render, at what size and with which PyBullet renderer.
 
-    ``renderer``: "tiny" (ER_TINY_RENDERER, CPU, default) or "opengl"
+    ``names``: the default five views (``CAMERA_NAMES``), in any order, plus optional
+    ones from ``OPTIONAL_CAMERAS``: ``names=CAMERA_NAMES + ("overhead",)`` gives PerAct2's
+    six. ``renderer``: "tiny" (ER_TINY_RENDERER, CPU, default) or "opengl"
     (ER_BULLET_HARDWARE_OPENGL, needs a GUI or the EGL plugin).
     """
 
@@ -27,9 +34,11 @@ class CameraConfig:
     def __post_init__(self) -> None:
         if self.image_size not in (64, 128, 256, 512):
             raise ValueError(f"image_size={self.image_size}: use 128 or 256 (64, 512 also work)")
-        unknown = [n for n in self.names if n not in CAMERA_NAMES]
+        unknown = [n for n in self.names if n not in ALL_CAMERAS]
         if unknown:
-            raise ValueError(f"unknown cameras {unknown}; valid names are {list(CAMERA_NAMES)}")
+            raise ValueError(f"unknown cameras {unknown}; valid names are {list(ALL_CAMERAS)}")
+        if len(set(self.names)) != len(self.names):
+            raise ValueError(f"cameras {list(self.names)} name one camera twice")
         if self.renderer not in RENDERERS:
             raise ValueError(f"renderer={self.renderer!r}: use one of {list(RENDERERS)}")
         if not 0.0 < self.near < self.far:
