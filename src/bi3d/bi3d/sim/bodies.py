@@ -75,7 +75,9 @@ class BodySpec:
     orientation_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     fixed_base: bool = False
     friction: float = 1.0
-    # Fixed-constraint fallback on grasp: objects that friction cannot hold reliably.
+    # Weld fallback: the hand welds this body (fixed constraint) once it holds it by the
+    # grasp rule (both fingers squeeze it, gripper closed; BimanualScene.squeezing). Only for
+    # bodies friction cannot hold; everything else is held by the 20 N fingers alone.
     attach_on_grasp: bool = False
     graspable: bool = True
     passive_joint_force: float = 0.5  # N or N*m of joint friction on articulated links

@@ -49,9 +49,11 @@ class CameraConfig:
 class SceneConfig:
     """Physics settings of a ``BimanualScene``.
 
-    ``grasp_mode``: "auto" attaches a fixed constraint on close only for objects whose
-    task marks them as not holdable by friction; "friction" never attaches; "attach"
-    attaches whatever a closed hand touches.
+    ``grasp_mode``: how a closed hand holds what both its fingers squeeze (a single
+    finger's touch never holds). "auto" holds by friction and adds a weld (fixed
+    constraint) only for bodies whose spec asks for it (``BodySpec.attach_on_grasp``:
+    friction cannot hold them); "friction" never welds; "attach" welds every graspable
+    body it holds.
     """
 
     gui: bool = False
