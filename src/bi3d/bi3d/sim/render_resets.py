@@ -1,7 +1,7 @@
 """A picture of a benchmark's randomisation: a few resets per task from one camera.
 
     python -m bi3d.sim.render_resets --out docs/results/benchmark_resets.png
-    python -m bi3d.sim.render_resets --tasks lift_tray pick_laptop --resets 4 --out r.png
+    python -m bi3d.sim.render_resets --tasks lift_tray pick_laptop --camera front --out r.png
 
 Row = task, column = one episode of the protocol's evaluation split (its seed and
 variation, as ``bi3d_benchmark`` runs it), titled with the episode's instruction, so a
@@ -21,14 +21,13 @@ from tqdm import tqdm
 
 from bi3d.eval.benchmark import BENCHMARKS, Split
 from bi3d.sim.cameras import Cameras
-from bi3d.sim.config import CameraConfig, SceneConfig
+from bi3d.sim.config import ALL_CAMERAS, CameraConfig, SceneConfig
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks import make_task
-from bi3d.types import CAMERA_NAMES
 
 
 def render_resets(out: str, tasks: list[str] | None = None, resets: int = 4,
-                  camera: str = "front", image_size: int = 256,
+                  camera: str = "overhead", image_size: int = 256,
                   benchmark: str = "peract2") -> None:
     """Save a (tasks x resets) grid of ``camera`` images at reset to ``out`` (PNG)."""
     protocol = BENCHMARKS[benchmark]
@@ -61,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--tasks", nargs="+")
     ap.add_argument("--resets", type=int, default=4)
-    ap.add_argument("--camera", default="front", choices=CAMERA_NAMES)
+    ap.add_argument("--camera", default="overhead", choices=ALL_CAMERAS)
     ap.add_argument("--image-size", type=int, default=256, choices=(128, 256))
     ap.add_argument("--benchmark", default="peract2", choices=sorted(BENCHMARKS))
     args = ap.parse_args(argv)
