@@ -7,7 +7,8 @@ from ``episodes(EVAL_SEEN)`` (or ``EVAL_UNSEEN``), never from seeds an expert, t
 was tuned on. Tune on ``TRAIN`` only.
 
 Variations cycle per task: episode i of a split uses the split's i-th seed and variation
-``variations[i % len(variations)]``, so every variation is evaluated. A task's
+``variations[i % len(variations)]``, so every variation is evaluated (the first 25 where a
+task has more variations than episodes, as push_buttons does). A task's
 ``unseen_variations`` (held-out colours or objects, as VLMbench holds out colours) never
 appear in ``TRAIN``; ``EVAL_UNSEEN`` evaluates exactly them.
 """

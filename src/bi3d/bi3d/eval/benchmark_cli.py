@@ -5,7 +5,8 @@ worker, and write the PerAct2-style table (per task and average) beside publishe
     bi3d_benchmark --agent expert --tasks lift_ball push_box --out r      # expert via planner
     bi3d_benchmark --agent checkpoints/bi3d_cpu.pt --workers 2 --out r    # a trained policy
 
-Agents: ``expert-motion`` is the scripted expert with its own Cartesian motion (what demo
+Each episode runs in a fresh process (``run_benchmark`` says why), so a (task, variation,
+seed) gives the same result with any ``--workers``. Agents: ``expert-motion`` is the scripted expert with its own Cartesian motion (what demo
 generation records: the benchmark's expert success); ``expert`` sends the expert's keyposes
 through the planner and simulator (the closed-loop upper bound for a policy); a path is a
 policy checkpoint, run closed loop. Episodes come from the protocol (``bi3d.eval.benchmark``):
@@ -46,7 +47,8 @@ class RunConfig:
 
 
 class _Worker:
-    """One process's simulator, planner and agent, reused across its episodes."""
+    """One process's simulator, planner and agent (one episode per process, see
+    ``run_benchmark``)."""
 
     def __init__(self, cfg: RunConfig) -> None:
         from bi3d.sim.config import CameraConfig, SceneConfig
@@ -116,16 +118,17 @@ def _run_one(ep: EpisodeSpec) -> EpisodeResult:
 
 def run_benchmark(episodes: list[EpisodeSpec], cfg: RunConfig, workers: int = 1,
                   progress: bool = True) -> Iterator[EpisodeResult]:
-    """Results of ``episodes`` as they finish (any order with several workers)."""
+    """Results of ``episodes`` in their order, ``workers`` at a time.
+
+    Every episode runs in a fresh process: OMPL's random generator is process-wide and
+    cannot be re-seeded, so an episode's plans would otherwise depend on the episodes that
+    ran before it in the same process. A fresh process makes (task, variation, seed) give
+    the same result whatever the number of workers or the order.
+    """
     bar = tqdm(total=len(episodes), desc="episodes", unit="ep", disable=not progress)
     try:
-        if workers <= 1:
-            _init_worker(cfg)
-            for ep in episodes:
-                yield _run_one(ep)
-                bar.update()
-            return
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(cfg,)) as pool:
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(cfg,),
+                                 max_tasks_per_child=1) as pool:
             for result in pool.map(_run_one, episodes):
                 yield result
                 bar.update()
