@@ -6,8 +6,9 @@ worker, and write the PerAct2-style table (per task and average) beside publishe
     bi3d_benchmark --agent checkpoints/bi3d_cpu.pt --workers 2 --out r    # a trained policy
 
 Each episode runs in a fresh process (``run_benchmark`` says why), so a (task, variation,
-seed) gives the same result with any ``--workers``. Agents: ``expert-motion`` is the scripted expert with its own Cartesian motion (what demo
-generation records: the benchmark's expert success); ``expert`` sends the expert's keyposes
+seed) gives the same result with any ``--workers``. Agents: ``expert-motion`` is the
+scripted expert with its own Cartesian motion (what demo generation records: the
+benchmark's expert success); ``expert`` sends the expert's keyposes
 through the planner and simulator (the closed-loop upper bound for a policy); a path is a
 policy checkpoint, run closed loop. Episodes come from the protocol (``bi3d.eval.benchmark``):
 the evaluation seeds, variations cycling, ``--episodes`` per task (default 25). The same
