@@ -7,12 +7,13 @@ from bi3d.sim.tasks.drawer import PutItemInDrawer
 from bi3d.sim.tasks.fridge import PutBottleInFridge
 from bi3d.sim.tasks.handover import HandoverItem, HandoverItemEasy
 from bi3d.sim.tasks.lift import LiftBall, LiftTray, PickLaptop, PickPlate
+from bi3d.sim.tasks.oven import TakeTrayOutOfOven
 from bi3d.sim.tasks.push import PushBox, PushButtons
 from bi3d.sim.tasks.rope import StraightenRope
 
 TASKS: dict[str, type[Task]] = {t.name: t for t in (
     PushBox, LiftBall, PushButtons, PickPlate, PickLaptop, LiftTray, HandoverItem,
-    HandoverItemEasy, PutItemInDrawer, StraightenRope, PutBottleInFridge)}
+    HandoverItemEasy, PutItemInDrawer, StraightenRope, PutBottleInFridge, TakeTrayOutOfOven)}
 
 
 def make_task(name: str) -> Task:
