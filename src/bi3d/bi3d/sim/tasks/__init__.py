@@ -10,10 +10,12 @@ from bi3d.sim.tasks.lift import LiftBall, LiftTray, PickLaptop, PickPlate
 from bi3d.sim.tasks.oven import TakeTrayOutOfOven
 from bi3d.sim.tasks.push import PushBox, PushButtons
 from bi3d.sim.tasks.rope import StraightenRope
+from bi3d.sim.tasks.sweep import SweepToDustpan
 
 TASKS: dict[str, type[Task]] = {t.name: t for t in (
     PushBox, LiftBall, PushButtons, PickPlate, PickLaptop, LiftTray, HandoverItem,
-    HandoverItemEasy, PutItemInDrawer, StraightenRope, PutBottleInFridge, TakeTrayOutOfOven)}
+    HandoverItemEasy, PutItemInDrawer, StraightenRope, PutBottleInFridge, TakeTrayOutOfOven,
+    SweepToDustpan)}
 
 
 def make_task(name: str) -> Task:
