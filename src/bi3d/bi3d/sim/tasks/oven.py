@@ -102,6 +102,10 @@ class TakeTrayOutOfOven(Task):
         self.tray_local_x = -d / 2 + self.tray_gap + kx + tx / 2
         self.tray_z0 = TABLE_Z + 0.001 + self.rack_z + tt / 2 + 0.001
         pos = self.base.to_world((self.tray_local_x, self.tray_off_y))
+        # Weld fallback (attach_on_grasp) for the tray as for the door: pinched at its front
+        # tab, the tray's weight twists it about the fingers' closing axis, which only the
+        # pads' torsional friction resists; with friction alone it slipped out during the
+        # lift (train seed 8). The door's handle is welded as the fridge's is.
         scene.add_body(BodySpec("tray", [Link("base", tray, mass=0.3)],
                                 (*pos, self.tray_z0), tuple(self.quat), attach_on_grasp=True))
 

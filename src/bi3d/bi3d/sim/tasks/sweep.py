@@ -90,8 +90,10 @@ class SweepToDustpan(Task):
         pan.append(Prim("box", (BAR, L, BAR), (0, -dp - t - L / 2, BAR_Z), rgba=GREY))
         pan.append(Prim("box", (BAR, BAR, BAR_Z - h), (0, -dp - t - BAR / 2, (BAR_Z + h) / 2),
                         rgba=GREY))  # the post that carries the bar over the wall
+        # Broom and pan are held by friction alone (no weld): both fingers close across a
+        # bar, and neither tool carries a load that twists it out of the hand.
         scene.add_body(BodySpec("dustpan", [Link("base", pan, mass=0.3)],
-                                (*self.pan_origin, TABLE_Z + 0.0005), attach_on_grasp=True))
+                                (*self.pan_origin, TABLE_Z + 0.0005)))
         # Broom: frame at the head's centre on the table.
         kx, ky, kz = self.head
         self.head_xy0 = np.array([c[0], c[1] + hy + self.head_gap + ky / 2])
@@ -101,7 +103,7 @@ class SweepToDustpan(Task):
                  Prim("box", (BAR, BAR, BAR_Z - kz), (0, ky / 2 + BAR / 2, (BAR_Z + kz) / 2),
                       rgba=WOOD)]
         scene.add_body(BodySpec("broom", [Link("base", broom, mass=0.2)],
-                                (*self.head_xy0, TABLE_Z + 0.0005), attach_on_grasp=True))
+                                (*self.head_xy0, TABLE_Z + 0.0005)))
         self.dirt = [f"dirt{i}" for i in range(NUM_DIRT)]
         pts = sample_separated(self.rng, NUM_DIRT, 0.025, (c[0] - hx, c[0] + hx),
                                (c[1] - hy, c[1] + hy))
