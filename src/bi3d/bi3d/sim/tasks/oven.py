@@ -9,11 +9,14 @@ front, fingers closing horizontally, so the hand stays in front of the opening.
 
 Randomisation (PerAct2's ``base_rotation_bounds`` for this task: +-45 degrees): the oven's
 base is placed with ``sample_placement`` over the benchmark workspace minus its footprint
-and turned about z by U(-45, 45) degrees. The oven's footprint circle (r = 0.17 m) is
-larger than half the workspace's x extent, so its centre stays on the workspace's x
-midline (0.475 m) and y spans +-0.08 m; that is the contract's rule for a large base, not
-a range chosen here. Placements whose door arc or tray pull leave an arm's reach are
-rejected by ``Task.reset``.
+and turned about z by U(-45, 45) degrees. The oven's footprint circle (r = 0.18 m, the
+base with its closed door at any yaw) is larger than half the workspace's x extent, so its
+centre stays on the workspace's x midline (0.475 m) and y spans +-0.07 m; that is the
+contract's rule for a large base, not a range chosen here. Placements whose door arc or
+tray pull leave an arm's reach are rejected by ``Task.reset``: over train seeds 0..99, 25
+of 125 draws, 17 of them turned beyond +30 degrees (the front towards the right arm) and 8
+below -38 degrees left of centre; the accepted yaws still cover -45..+45 degrees (8 of 100
+in 30..45, 10 in -45..-30).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ inside boundaries rather than a base placed and turned: the five dirt pieces are
 uniformly in a 0.10 m x 0.10 m boundary, at least 2.5 cm apart (``sample_separated``). The
 boundary itself (with the tools around it) is placed uniformly over the benchmark workspace
 so that the pan, dirt and broom head stay on it (the handles may reach past its edge):
-centre x in [0.39, 0.56] m, y in [-0.09, 0.14] m, no yaw (PerAct2's task has none).
+centre x in [0.40, 0.55] m, y in [-0.08, 0.155] m, no yaw (PerAct2's task has none).
 """
 
 from __future__ import annotations
@@ -43,7 +43,6 @@ class SweepToDustpan(Task):
     name = "sweep_to_dustpan"
     # One variation, as in PerAct2: one broom, one pan, the same dirt.
     num_variations = 1
-    settle_frames = 30
     # Dustpan (its frame: the middle of its opening line on the table).
     pan_width, pan_depth, wall_h, wall_t = 0.2, 0.09, 0.03, 0.01
     pan_handle = 0.1  # handle bar length behind the back wall
