@@ -12,9 +12,10 @@ from bi3d.sim.expert import STOP_VELOCITY
 from bi3d.sim.tasks import make_task
 from bi3d.types import JointTrajectoryData
 
-# Fast representatives: both-arm lift, both-arm push, hand-over, articulation.
+# Fast representatives: both-arm lift, both-arm push, hand-over, articulation, and a
+# laptop turned by 120 degrees (the hands take the sides facing their arms).
 CASES = [("lift_tray", 0, 0), ("push_box", 1, 2), ("handover_item_easy", 2, 1),
-         ("push_buttons", 0, 3)]
+         ("push_buttons", 0, 3), ("pick_laptop", 4, 9)]
 
 
 @pytest.mark.parametrize(("name", "variation", "seed"), CASES)
@@ -39,11 +40,13 @@ def test_expert_solves_and_keyposes_match(expert, name, variation, seed):
             assert np.linalg.norm(demo.tcp_poses[f, a, :3] - k.poses[a].position) < 0.01
 
 
-def test_side_grasp_lift_stays_off_the_joint_limits(expert):
+@pytest.mark.parametrize(("name", "variation", "seed"), [("pick_plate", 1, 11),
+                                                       ("pick_laptop", 2, 7)])
+def test_side_grasp_lift_stays_off_the_joint_limits(expert, name, variation, seed):
     """pick_plate v1 seed 11: the right side grasp once drove joints 2 and 7 to their limits,
     where the planner-accurate IK found the grasp only on another branch (a 5 rad wrist
-    swing that knocked the plate off its stand)."""
-    demo = expert.run("pick_plate", 1, 11)
+    swing that knocked the plate off its stand). pick_laptop v2 seed 7: turned 156 deg."""
+    demo = expert.run(name, variation, seed)
     assert demo.success, demo.error
     q = demo.joint_positions[demo.keypose_frames]
     margin = np.minimum(q - np.tile(robot.JOINT_LOWER, 2), np.tile(robot.JOINT_UPPER, 2) - q)

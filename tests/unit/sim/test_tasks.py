@@ -8,6 +8,7 @@ from bi3d.sim.bodies import link_pose
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks import TASKS, fridge, make_task
 from bi3d.sim.tasks.rope import SEGMENTS
+from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
 
 REQUIRED = {"lift_tray", "lift_ball", "push_box", "pick_laptop"}
 
@@ -71,15 +72,29 @@ def _free_hands(scene: BimanualScene) -> None:
 LIFT_TASKS = ["lift_tray", "lift_ball", "pick_laptop", "pick_plate"]
 
 
+def _hold_with(scene: BimanualScene, body: str, arms: tuple[int, ...]) -> None:
+    """Weld ``body`` where it is to the hands of ``arms`` (and to no other)."""
+    _free_hands(scene)
+    for arm in arms:
+        scene.attach(arm, body)
+
+
 @pytest.mark.parametrize("name", LIFT_TASKS)
-def test_lift_success_needs_the_full_rise_and_a_level_object(scene, name):
+def test_lift_success_needs_both_hands_the_full_rise_and_a_level_object(scene, name):
     task = make_task(name)
     task.reset(scene, 0, seed=2)
     x, y, _ = scene.body_pose(task.obj).position
     z0 = task.start_z
     _place(scene, task.obj, (x, y, z0 + 0.12), _tilted(15))
-    assert task.success(scene)  # 12 cm up, 15 degrees off level
+    _hold_with(scene, task.obj, (0, 1))
+    assert task.success(scene)  # 12 cm up, 15 degrees off level, in both hands
+    _free_hands(scene)
+    assert not task.success(scene), "12 cm up but held by no hand: knocked up, not lifted"
+    for arm in (0, 1):
+        _hold_with(scene, task.obj, (arm,))
+        assert not task.success(scene), f"held by the {('left', 'right')[arm]} hand only"
     _place(scene, task.obj, (x, y, z0 + 0.08))
+    _hold_with(scene, task.obj, (0, 1))
     assert not task.success(scene), "8 cm is short of the 10 cm rise"
     if name == "lift_ball":
         _place(scene, task.obj, (x, y, z0 + 0.12), _tilted(90))
@@ -87,6 +102,118 @@ def test_lift_success_needs_the_full_rise_and_a_level_object(scene, name):
     else:
         _place(scene, task.obj, (x, y, z0 + 0.12), _tilted(25))
         assert not task.success(scene), f"a {task.obj} tilted 25 degrees is not level"
+    _free_hands(scene)
+
+
+def test_lift_ball_success_needs_the_named_ball_not_the_distractor(scene):
+    task = make_task("lift_ball")
+    task.reset(scene, 3, seed=4)
+    assert task.distractor != task.obj and task.distractor in scene.bodies
+    x, y, z = scene.body_pose(task.distractor).position
+    _place(scene, task.distractor, (x, y, z + 0.15))
+    _hold_with(scene, task.distractor, (0, 1))
+    assert not task.success(scene), "the other colour's ball was lifted"
+    _free_hands(scene)
+
+
+def test_lift_ball_language_alone_names_the_target(scene):
+    """Two balls of one size, of different colours, in random order in the scene: only the
+    instruction's colour tells them apart; held-out colours never appear in training."""
+    task = make_task("lift_ball")
+    unseen = {task.colours[v] for v in task.unseen_variations}
+    assert unseen and len(unseen) < task.num_variations
+    for v in range(task.num_variations):
+        task.variation = v
+        pool = task.distractor_colours()
+        assert task.colours[v] not in pool and pool
+        if v not in task.unseen_variations:
+            assert not unseen & set(pool), f"v{v}: a held-out colour as distractor"
+    first = []
+    for seed in range(6):
+        task.reset(scene, seed % 6, seed)
+        target, other = task.obj, task.distractor
+        colour = task.colours[seed % 6]
+        assert colour in task.instruction and target == f"ball_{colour}"
+        assert other.split("_")[1] not in task.instruction
+        r_t = scene.bodies[target].spec.links[0].prims[0].dims
+        assert r_t == scene.bodies[other].spec.links[0].prims[0].dims  # same size
+        first.append(next(n for n in scene.bodies if n.startswith("ball_")) == target)
+        # The distractor stands out of the hands' way in the target's turned frame.
+        assert task._clear_of_hands(task.placement, scene.body_pose(other).position[:2])
+    assert any(first) and not all(first), "the target must not always be added first"
+
+
+def _grasp(task, scene: BimanualScene):
+    """(left, right) grasp poses: the keypose where both grippers close."""
+    kp = next(k for k in task.expert_keyposes(scene) if not any(k.gripper_open))
+    return kp.poses
+
+
+@pytest.mark.parametrize("name", LIFT_TASKS)
+def test_lift_placement_covers_the_workspace_with_the_published_yaw(scene, name):
+    task = make_task(name)
+    bound = {"lift_tray": 22.5, "lift_ball": 22.5, "pick_laptop": 180.0, "pick_plate": 0.0}
+    assert np.degrees(task.yaw_bound) == pytest.approx(bound[name])
+    xs, ys, yaws = [], [], []
+    for seed in range(8):
+        task.reset(scene, seed % task.num_variations, seed)
+        pl = task.placement
+        assert WORKSPACE_X[0] < pl.x < WORKSPACE_X[1] and WORKSPACE_Y[0] < pl.y < WORKSPACE_Y[1]
+        assert abs(pl.yaw) <= task.yaw_bound + 1e-9
+        xs.append(pl.x)
+        ys.append(pl.y)
+        yaws.append(pl.yaw)
+        pose = scene.body_pose(task.obj)
+        assert np.allclose(pose.position[:2], pl.xy, atol=0.01)  # settled where placed
+        if name in ("lift_tray", "pick_laptop"):  # the body turned by the placement's yaw
+            body_yaw = Rotation.from_quat(pose.orientation_xyzw).as_euler("ZYX")[0]
+            assert abs(np.angle(np.exp(1j * (body_yaw - pl.yaw)))) < np.radians(2)
+        left, right = _grasp(task, scene)
+        # The grasps sit either side of the object, the left hand on the left arm's side.
+        mid = 0.5 * (left.position[:2] + right.position[:2])
+        assert np.allclose(mid, pose.position[:2], atol=0.01)
+        assert left.position[1] > right.position[1]
+    assert np.ptp(ys) > 0.05, "placements must spread over the workspace"
+    if name in ("lift_ball", "pick_plate"):
+        assert np.ptp(xs) > 0.05
+    if task.yaw_bound > 0:
+        assert np.ptp(yaws) > task.yaw_bound, "yaw must spread over its range"
+
+
+@pytest.mark.parametrize("yaw_deg", [0, 40, 50, 90, 135, 180, -100, -170])
+def test_pick_laptop_hands_take_the_sides_facing_their_arms(scene, yaw_deg):
+    """Turned by any yaw, each hand grasps the side whose normal points most towards its
+    own arm (within 45 degrees of +y for the left), approaching across it."""
+    task = make_task("pick_laptop")
+    task.reset(scene, 0, seed=1)
+    x, y, z = scene.body_pose("laptop").position
+    _place(scene, "laptop", (x, y, z), Rotation.from_euler("z", yaw_deg, degrees=True).as_quat())
+    left, right = _grasp(task, scene)
+    for pose, side in ((left, 1.0), (right, -1.0)):
+        approach = Rotation.from_quat(pose.orientation_xyzw).as_matrix()[:, 2]
+        assert abs(approach[2]) < 1e-6  # horizontal
+        assert -side * approach[1] >= np.cos(np.radians(45)) - 1e-6
+        # The grasp point lies on the laptop's edge, grip_depth inside it.
+        local = Rotation.from_euler("z", -yaw_deg, degrees=True).apply(
+            pose.position - np.array([x, y, z]))
+        on_y_edge = abs(abs(local[1]) - (task.edge_y - task.grip_depth)) < 1e-6
+        on_x_edge = abs(abs(local[0]) - (task.edge_x - task.grip_depth)) < 1e-6
+        assert on_y_edge != on_x_edge
+
+
+def test_lift_tray_grasps_turn_with_the_tray(scene):
+    task = make_task("lift_tray")
+    task.reset(scene, 0, seed=1)
+    x, y, z = scene.body_pose("tray").position
+    yaw = np.radians(20)
+    _place(scene, "tray", (x, y, z), Rotation.from_euler("z", yaw).as_quat())
+    left, right = _grasp(task, scene)
+    n = np.array([-np.sin(yaw), np.cos(yaw)])  # the turned tray's +y wall normal
+    assert np.allclose(left.position[:2], (x, y) + task.half_y * n, atol=1e-6)
+    assert np.allclose(right.position[:2], (x, y) - task.half_y * n, atol=1e-6)
+    # Fingers close across the wall: the TCP's y axis along the wall's normal.
+    fingers = Rotation.from_quat(left.orientation_xyzw).as_matrix()[:2, 1]
+    assert abs(abs(fingers @ n) - 1) < 1e-6
 
 
 @pytest.mark.parametrize("variation", [0, 1, 2])
