@@ -195,6 +195,7 @@ class LiftBall(_LiftTask):
     keep_out_x = 0.1 + 2 * 0.06 + 0.02
     keep_out_y = 2 * 0.06 + 0.01 + 0.06 + 0.05 + 0.01
     distractor_tries = 200
+    target_tries = 100
 
     def instruction_templates(self, variation: int) -> list[str]:
         c = self.colours[variation]
@@ -222,13 +223,15 @@ class LiftBall(_LiftTask):
         of the hands; a target with no room for one is drawn again (this makes the target
         rarer near the workspace's centre, where no distractor fits beside it)."""
         m = self.radius
-        while True:
+        for _ in range(self.target_tries):
             pl = self.place(_round(self.radius))
             for _ in range(self.distractor_tries):
                 xy = np.array([self.rng.uniform(WORKSPACE_X[0] + m, WORKSPACE_X[1] - m),
                                self.rng.uniform(WORKSPACE_Y[0] + m, WORKSPACE_Y[1] - m)])
                 if self._clear_of_hands(pl, xy):
                     return pl, xy
+        raise RuntimeError(f"{self.name}: no room for a distractor beside the target in "
+                           f"{self.target_tries} placements")
 
     def _build(self, scene: BimanualScene) -> None:
         target = self.colours[self.variation]
