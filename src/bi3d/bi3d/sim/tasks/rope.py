@@ -2,6 +2,12 @@
 
 The rope is a planar chain of box segments with revolute joints about z (joint friction
 keeps its shape); each episode starts from a seeded random bend.
+
+Placement (PerAct2: straighten_rope's base over the whole workspace, turned by the default
++-180 deg): the bent rope's centre (mean of its segment centres) uniform over the workspace
+(0.35 x 0.5 m) and its heading in +-180 deg. The rope (0.45 m straight) is longer than
+the workspace is deep, so its footprint is not kept inside (that would pin it to one
+point); placements whose keyposes leave reach are rejected by ``Task.reset``.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from bi3d import robot
 from bi3d.sim.bodies import BodySpec, Link, Prim, link_pose
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks.base import COLOURS, TABLE_Z, KeyposeBuilder, Task, offset, top_down
+from bi3d.sim.workspace import sample_placement
 from bi3d.types import BimanualKeyposeData, Pose
 
 SEGMENTS = 10
@@ -95,8 +102,11 @@ class StraightenRope(Task):
             links.append(Link(f"seg{i}", [Prim("box", (SEG_W, SEG_LEN, SEG_H), rgba=rgba)],
                               mass=0.02, parent=f"seg{i - 1}", joint="revolute",
                               origin_xyz=(0, -SEG_LEN, 0), axis=(0, 0, 1), limits=(-1.2, 1.2)))
-        start = (0.45 + self.jitter(0.03), 0.17 + self.jitter(0.03), TABLE_Z + SEG_H / 2 + 0.001)
-        yaw0 = self.jitter(0.2)
+        # PerAct2's default base rotation, the full turn: the rope's centre anywhere on the
+        # workspace, its base segment's heading in +-180 deg.
+        self.placement = sample_placement(self.rng, (0.0, 0.0), np.pi)
+        start = (0.45, 0.17, TABLE_Z + SEG_H / 2 + 0.001)  # moved onto the placement below
+        yaw0 = self.placement.yaw
         body = scene.add_body(BodySpec("rope", links, start,
                                        tuple(pb.getQuaternionFromEuler((0, 0, yaw0))),
                                        attach_on_grasp=True, passive_joint_force=0.05,
@@ -104,9 +114,9 @@ class StraightenRope(Task):
         bend = self._sample_bend()
         for j, q in enumerate(bend):
             pb.resetJointState(body.body_id, j, float(q), physicsClientId=scene.client)
-        # Recentre the bent rope on a seeded point in the middle of the workspace.
+        # Recentre the bent rope (the mean of its segments) on the sampled point.
         centres = np.array([link_pose(scene.client, body, lk.name).position for lk in links])
-        goal = np.array([0.5 + self.jitter(0.03), self.jitter(0.03)])
+        goal = self.placement.xy
         shift = np.append(goal - centres[:, :2].mean(axis=0), 0.0)
         pos, orn = pb.getBasePositionAndOrientation(body.body_id, physicsClientId=scene.client)
         pb.resetBasePositionAndOrientation(body.body_id, np.array(pos) + shift, orn,
