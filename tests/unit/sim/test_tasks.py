@@ -6,8 +6,9 @@ from scipy.spatial.transform import Rotation
 from bi3d.robot import TABLE_TOP_HEIGHT
 from bi3d.sim.bodies import link_pose
 from bi3d.sim.scene import BimanualScene
-from bi3d.sim.tasks import TASKS, fridge, make_task
+from bi3d.sim.tasks import TASKS, drawer, fridge, handover, make_task
 from bi3d.sim.tasks.rope import SEGMENTS
+from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
 
 REQUIRED = {"lift_tray", "lift_ball", "push_box", "pick_laptop"}
 
@@ -157,36 +158,109 @@ def test_handover_success_needs_the_item_in_the_left_hand_only_and_lifted(scene,
         _free_hands(scene)
 
 
-def test_drawer_success_needs_the_item_dropped_inside_the_open_drawer(scene):
+def test_handover_item_has_five_separated_items_and_distractors_of_seen_colours(scene):
+    task = make_task("handover_item")
+    unseen = {task.colours[v] for v in task.unseen_variations}
+    assert unseen and not unseen & set(handover.SEEN)
+    for variation in (0, task.unseen_variations[0]):
+        task.reset(scene, variation, seed=9)
+        items = [n for n in scene.bodies if n.startswith("item_")]
+        assert len(items) == 5 and task.item in items
+        assert task.colours[variation] in task.instruction
+        distractors = {n.removeprefix("item_") for n in items if n != task.item}
+        assert not distractors & unseen, "a held-out colour leaked into a scene as distractor"
+        half = np.array(handover.STICK[:2]) / 2
+        xy = [scene.body_pose(n).position[:2] for n in items]
+        for i in range(5):
+            assert WORKSPACE_X[0] - 1e-3 <= xy[i][0] - half[0]
+            assert xy[i][0] + half[0] <= WORKSPACE_X[1] + 1e-3
+            for j in range(i):
+                assert handover.footprint_gap(xy[i], xy[j], half) >= handover.MIN_GAP - 2e-3
+
+
+def test_unseen_handover_colours_never_reach_training_demos():
+    from bi3d.eval.benchmark import PERACT2, Split
+    for name in ("handover_item", "handover_item_easy"):
+        held_out = set(make_task(name).unseen_variations)
+        train = {e.variation for e in PERACT2.episodes(Split.TRAIN, tasks=[name])}
+        assert held_out and not train & held_out
+        unseen = {e.variation for e in PERACT2.episodes(Split.EVAL_UNSEEN, tasks=[name])}
+        assert unseen == held_out
+
+
+def test_handover_easy_stick_is_placed_over_the_workspace_and_turned(scene):
+    task = make_task("handover_item_easy")
+    xy, yaws = [], []
+    for seed in range(8):
+        task.reset(scene, 0, seed)
+        p = scene.body_pose(task.item)
+        xy.append(p.position[:2])
+        yaws.append(Rotation.from_quat(p.orientation_xyzw).as_euler("xyz")[2])
+    xy = np.array(xy)
+    assert np.ptp(xy[:, 0]) > 0.1 and np.ptp(xy[:, 1]) > 0.1
+    assert max(np.abs(yaws)) <= np.radians(22.5) + 0.02 and np.ptp(yaws) > np.radians(15)
+
+
+def _in_link(scene: BimanualScene, body: str, link: str, local) -> np.ndarray:
+    """A point given in a link's frame, in world coordinates."""
+    lp = link_pose(scene.client, scene.bodies[body], link)
+    return lp.position + Rotation.from_quat(lp.orientation_xyzw).apply(local)
+
+
+@pytest.mark.parametrize("variation", [0, 1, 2])
+def test_drawer_success_needs_the_item_in_the_named_open_drawer(scene, variation):
     task = make_task("put_item_in_drawer")
-    task.reset(scene, 2, seed=6)
-    body = scene.bodies["cabinet"]
-    closed = link_pose(scene.client, body, "drawer").position
+    task.reset(scene, variation, seed=6)
+    assert task.drawer_of(variation) in task.instruction  # only the language names it
+    named = task.drawer
+    other = next(f"drawer_{n}" for n in drawer.DRAWERS if f"drawer_{n}" != named)
     dd, _, _ = task.drawer_dims
-    # Where the expert drops the item: the middle of the part of the drawer that comes out.
-    drop = closed + np.array([-task.open_distance - dd / 2 + 0.09, 0.0, 0.03])
-    _set_joint(scene, "cabinet", "drawer", task.open_distance)
-    _place(scene, task.item, drop)
+    drop = (-dd / 2 + 0.09, 0.0, 0.03)  # where the expert drops it: the part that comes out
+    _set_joint(scene, "cabinet", named, task.open_distance)
+    _place(scene, task.item, _in_link(scene, "cabinet", named, drop))
     assert task.success(scene)
     scene.attach(1, task.item)
     assert not task.success(scene), "still in the right hand"
     _free_hands(scene)
-    _set_joint(scene, "cabinet", "drawer", 0.03)
-    assert not task.success(scene), "the drawer was not pulled out far enough"
-    _set_joint(scene, "cabinet", "drawer", task.open_distance)
-    front = link_pose(scene.client, body, "drawer").position - np.array([dd / 2 + 0.01, 0, 0])
-    _place(scene, task.item, front + np.array([0.0, 0.0, 0.03]))
+    _place(scene, task.item, _in_link(scene, "cabinet", named, (-dd / 2 - 0.01, 0.0, 0.03)))
     assert not task.success(scene), "just in front of the drawer"
-    _place(scene, task.item, drop + np.array([0.0, 0.0, 0.05]))
+    _place(scene, task.item, _in_link(scene, "cabinet", named, (drop[0], 0.0, 0.08)))
     assert not task.success(scene), "above the drawer, not in it"
+    _set_joint(scene, "cabinet", named, 0.05)
+    _place(scene, task.item, _in_link(scene, "cabinet", named, (dd / 2 - 0.05, 0.0, 0.03)))
+    assert task.item_in(scene, named)
+    assert not task.success(scene), "in the drawer, but the drawer is pulled out 5 cm only"
+    _set_joint(scene, "cabinet", named, 0.0)
+    _set_joint(scene, "cabinet", other, task.open_distance)
+    _place(scene, task.item, _in_link(scene, "cabinet", other, drop))
+    assert task.item_in(scene, other)
+    assert not task.success(scene), "in another drawer than the named one"
+    top = task.placement.to_world((0.0, 0.0))
+    _place(scene, task.item, (*top, TABLE_TOP_HEIGHT + task.height + drawer.CUBE / 2 + 0.002))
+    assert not task.success(scene), "left on top of the cabinet"
 
 
-def test_fridge_success_needs_the_bottle_upright_inside_and_released(scene):
+def test_drawer_cabinet_spreads_over_the_workspace_and_turns(scene):
+    task = make_task("put_item_in_drawer")
+    fronts, yaws = [], []
+    for seed in range(8):
+        task.reset(scene, seed % task.num_variations, seed)
+        fronts.append(task.placement.to_world((-task.depth / 2, 0.0)))
+        yaws.append(task.placement.yaw)
+    fronts = np.array(fronts)
+    lo, hi = np.array([WORKSPACE_X[0], WORKSPACE_Y[0]]), np.array([WORKSPACE_X[1], WORKSPACE_Y[1]])
+    assert np.all((fronts >= lo - 1e-9) & (fronts <= hi + 1e-9))
+    assert np.ptp(fronts[:, 0]) > 0.1 and np.ptp(fronts[:, 1]) > 0.15
+    assert max(np.abs(yaws)) <= np.radians(22.5) and np.ptp(yaws) > np.radians(15)
+
+
+def test_fridge_success_needs_the_bottle_upright_inside_released_and_the_door_open(scene):
     task = make_task("put_bottle_in_fridge")
     task.reset(scene, 1, seed=7)
     fx, fy = task.fridge_xy
     z = TABLE_TOP_HEIGHT + 0.001 + fridge.WALL + fridge.BOTTLE_H / 2
     inside = (fx, fy - 0.01, z)
+    _set_joint(scene, "fridge", "door", -np.radians(80))
     _place(scene, task.bottle, inside, _tilted(20))
     assert task.success(scene)
     scene.attach(1, task.bottle)
@@ -196,6 +270,37 @@ def test_fridge_success_needs_the_bottle_upright_inside_and_released(scene):
     assert not task.success(scene), "inside but tipped over"
     _place(scene, task.bottle, (fx - task.depth / 2 - 0.01, fy - 0.01, z))
     assert not task.success(scene), "just in front of the opening"
+    _place(scene, task.bottle, inside)
+    _set_joint(scene, "fridge", "door", -np.radians(40))
+    assert task.bottle_inside(scene)
+    assert not task.success(scene), "inside, but the door swung back to 40 degrees"
+
+
+def test_fridge_layout_is_randomised_with_the_bottle_on_its_right(scene):
+    task = make_task("put_bottle_in_fridge")
+    fridges, yaws = [], []
+    for seed in range(8):
+        task.reset(scene, 0, seed)
+        fy = task.fridge_xy[1]
+        bp = scene.body_pose(task.bottle)
+        assert bp.position[1] <= fy - task.width / 2 - fridge.BOTTLE_CLEARANCE + 1e-3
+        fridges.append(task.fridge_xy)
+        yaws.append(Rotation.from_quat(bp.orientation_xyzw).as_euler("xyz")[2])
+    fridges = np.array(fridges)
+    assert np.ptp(fridges[:, 0]) > 0.04 and np.ptp(fridges[:, 1]) > 0.08
+    assert np.ptp(yaws) > np.pi / 2  # the bottle turns over the full circle
+
+
+def test_rope_is_placed_over_the_workspace_at_any_heading(scene):
+    task = make_task("straighten_rope")
+    xy, yaws = [], []
+    for seed in range(8):
+        task.reset(scene, 0, seed)
+        xy.append(task.placement.xy)
+        yaws.append(task.placement.yaw)
+    xy = np.array(xy)
+    assert np.ptp(xy[:, 0]) > 0.1 and np.ptp(xy[:, 1]) > 0.15
+    assert np.ptp(yaws) > np.pi  # more than half the full turn is seen in eight resets
 
 
 def test_rope_success_needs_it_nearly_straight(scene):
