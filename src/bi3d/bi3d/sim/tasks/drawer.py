@@ -7,7 +7,7 @@ the drawer: nothing else in the scene tells which one to open.
 Placement (PerAct2: the base over the whole workspace, +-22.5 deg): the cabinet's front
 centre, where both hands work, is sampled uniformly over the whole workspace
 (``WORKSPACE_X`` x ``WORKSPACE_Y``, 0.35 x 0.5 m) and the cabinet turned about z by
-+-22.5 deg; its body stands behind that point. The cabinet (0.26 x 0.45 m) is nearly as
++-22.5 deg; its body stands behind that point. The cabinet (0.26 x 0.46 m) is nearly as
 wide as the workspace, so keeping its whole footprint inside (``sample_placement``'s
 margin) would pin it to one point; placements whose keyposes leave reach are rejected by
 ``Task.reset``. The item lies anywhere on the cabinet's top, turned by +-45 deg.
