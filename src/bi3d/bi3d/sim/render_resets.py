@@ -35,7 +35,7 @@ def render_resets(out: str, tasks: list[str] | None = None, resets: int = 4,
     scene = BimanualScene(SceneConfig(cameras=CameraConfig(image_size=image_size,
                                                            names=(camera,))))
     cameras = Cameras(scene)
-    fig, axes = plt.subplots(len(tasks), resets, figsize=(3.2 * resets, 3.5 * len(tasks)),
+    fig, axes = plt.subplots(len(tasks), resets, figsize=(2.6 * resets, 2.9 * len(tasks)),
                              squeeze=False)
     try:
         for row, task in enumerate(tqdm(tasks, desc="tasks", unit="task")):
@@ -45,12 +45,12 @@ def render_resets(out: str, tasks: list[str] | None = None, resets: int = 4,
                 ax.imshow(cameras.render()[0].rgb)
                 ax.set_axis_off()
                 caption = textwrap.fill(instruction, 38)
-                ax.set_title(f"{task} v{ep.variation} s{ep.seed}\n{caption}", fontsize=7)
+                ax.set_title(f"{task} v{ep.variation} s{ep.seed}\n{caption}", fontsize=6)
     finally:
         scene.close()
     fig.suptitle(f"{protocol.name}: {resets} evaluation resets per task ({camera} camera)")
     fig.tight_layout()
-    fig.savefig(out, dpi=70)
+    fig.savefig(out, dpi=55)  # small enough to ship in docs/
     plt.close(fig)
 
 
