@@ -2,12 +2,12 @@
 misses (state set directly, never stepped, as in test_tasks.py) and one expert run each."""
 
 import numpy as np
-import pybullet as pb
 import pytest
+from physics_state import place as _place
+from physics_state import set_joint as _set_joint
 from scipy.spatial.transform import Rotation
 
 from bi3d.robot import TABLE_TOP_HEIGHT
-from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks import TASKS, make_task
 from bi3d.sim.tasks import oven as oven_mod
 from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
@@ -15,15 +15,6 @@ from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
 OVEN, SWEEP = "take_tray_out_of_oven", "sweep_to_dustpan"
 
 
-def _place(scene: BimanualScene, name: str, position, orientation_xyzw=(0.0, 0.0, 0.0, 1.0)):
-    pb.resetBasePositionAndOrientation(scene.bodies[name].body_id, [float(v) for v in position],
-                                       [float(v) for v in orientation_xyzw],
-                                       physicsClientId=scene.client)
-
-
-def _set_joint(scene: BimanualScene, body: str, link: str, value: float) -> None:
-    b = scene.bodies[body]
-    pb.resetJointState(b.body_id, b.link_index[link], value, physicsClientId=scene.client)
 
 
 def _yawed(yaw: float, tilt_deg: float = 0.0) -> np.ndarray:

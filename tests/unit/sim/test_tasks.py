@@ -1,6 +1,7 @@
 import numpy as np
-import pybullet as pb
 import pytest
+from physics_state import place as _place
+from physics_state import set_joint as _set_joint
 from scipy.spatial.transform import Rotation
 
 from bi3d.eval.benchmark import PERACT2, Split
@@ -50,16 +51,6 @@ def test_reset_objects_keyposes(scene, name):
 # The physics state is set directly (bodies teleported, joints reset, grasps attached) and
 # never stepped, so each case reads exactly the state it names.
 
-def _place(scene: BimanualScene, name: str, position, orientation_xyzw=(0.0, 0.0, 0.0, 1.0),
-           ) -> None:
-    pb.resetBasePositionAndOrientation(scene.bodies[name].body_id, [float(v) for v in position],
-                                       [float(v) for v in orientation_xyzw],
-                                       physicsClientId=scene.client)
-
-
-def _set_joint(scene: BimanualScene, body: str, link: str, value: float) -> None:
-    b = scene.bodies[body]
-    pb.resetJointState(b.body_id, b.link_index[link], value, physicsClientId=scene.client)
 
 
 def _tilted(degrees: float) -> np.ndarray:

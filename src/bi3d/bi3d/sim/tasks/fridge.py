@@ -31,6 +31,7 @@ from bi3d.sim.tasks.base import (
     side_grasp,
     top_down,
 )
+from bi3d.sim.tasks.furniture import hinged_door, open_box
 from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
 from bi3d.types import BimanualKeyposeData, Pose
 
@@ -74,23 +75,13 @@ class PutBottleInFridge(Task):
     def build(self, scene: BimanualScene) -> None:
         d, w, h, t = self.depth, self.width, self.height, WALL
         # Fridge frame: centre of its footprint on the table, x towards the back.
-        box = [Prim("box", (d, w, t), (0, 0, t / 2), rgba=WHITE),  # floor
-               Prim("box", (d, w, t), (0, 0, h - t / 2), rgba=WHITE),  # top
-               Prim("box", (d, t, h), (0, w / 2 - t / 2, h / 2), rgba=WHITE),
-               Prim("box", (d, t, h), (0, -w / 2 + t / 2, h / 2), rgba=WHITE),
-               Prim("box", (t, w, h), (d / 2 - t / 2, 0, h / 2), rgba=WHITE),  # back
+        box = [*open_box(d, w, h, t, WHITE),
                Prim("box", (d - 2 * t, w - 2 * t, 0.006), (0, 0, h * 0.55), rgba=GREY,
                     collide=False)]  # shelf line, visual only
         # Door frame at the hinge (outer front-left corner); the door spans -y from it. The
         # handle is a horizontal bar near the top, far enough out that a top-down hand
         # closing across it keeps its inner finger off the door and its palm above the top.
-        s, hb, bar = self.standoff, -(w - self.handle_in), 0.1
-        zb = h - self.handle_down
-        door = [Prim("box", (t, w, h), (t / 2, -w / 2, h / 2), rgba=DOOR),
-                Prim("box", (0.014, bar, 0.014), (-s, hb, zb), rgba=GREY)]
-        for sy in (1, -1):  # standoffs at the bar's ends, clear of the fingers
-            door.append(Prim("box", (s, 0.014, 0.014), (-s / 2, hb + sy * (bar / 2 - 0.007), zb),
-                             rgba=GREY))
+        door = hinged_door(w, h, t, self.standoff, self.handle_in, self.handle_down, DOOR, GREY)
         self.fridge_xy, bottle_xy = self._sample_layout()
         self.hinge = np.array([self.fridge_xy[0] - d / 2 - t, self.fridge_xy[1] + w / 2])
         scene.add_body(BodySpec(

@@ -29,6 +29,7 @@ from scipy.spatial.transform import Rotation
 from bi3d.sim.bodies import BodySpec, Link, Prim
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks.base import TABLE_Z, KeyposeBuilder, Task, offset, side_grasp, top_down
+from bi3d.sim.tasks.furniture import hinged_door, open_box
 from bi3d.sim.workspace import Placement, sample_placement
 from bi3d.types import BimanualKeyposeData, Pose
 
@@ -69,20 +70,10 @@ class TakeTrayOutOfOven(Task):
     def build(self, scene: BimanualScene) -> None:
         d, w, h, t = self.depth, self.width, self.height, WALL
         # Oven frame: centre of its footprint on the table, x towards the back.
-        box = [Prim("box", (d, w, t), (0, 0, t / 2), rgba=STEEL),  # floor
-               Prim("box", (d, w, t), (0, 0, h - t / 2), rgba=STEEL),  # top
-               Prim("box", (d, t, h), (0, w / 2 - t / 2, h / 2), rgba=STEEL),
-               Prim("box", (d, t, h), (0, -w / 2 + t / 2, h / 2), rgba=STEEL),
-               Prim("box", (t, w, h), (d / 2 - t / 2, 0, h / 2), rgba=STEEL),  # back
+        box = [*open_box(d, w, h, t, STEEL),
                Prim("box", (d - 2 * t, w - 2 * t, 0.006), (0, 0, self.rack_z - 0.003),
                     rgba=GREY)]  # the rack the tray rests on
-        s, hb, bar = self.standoff, -(w - self.handle_in), 0.1
-        zb = h - self.handle_down
-        door = [Prim("box", (t, w, h), (t / 2, -w / 2, h / 2), rgba=GLASS),
-                Prim("box", (0.014, bar, 0.014), (-s, hb, zb), rgba=GREY)]
-        for sy in (1, -1):  # standoffs at the bar's ends, clear of the fingers
-            door.append(Prim("box", (s, 0.014, 0.014), (-s / 2, hb + sy * (bar / 2 - 0.007), zb),
-                             rgba=GREY))
+        door = hinged_door(w, h, t, self.standoff, self.handle_in, self.handle_down, GLASS, GREY)
         half = (d / 2 + t, w / 2)
         self.base: Placement = sample_placement(self.rng, half, YAW_BOUND)
         self.quat = Rotation.from_euler("z", self.base.yaw).as_quat()
