@@ -115,7 +115,7 @@ class PutItemInDrawer(Task):
         self.cab_xy = self.placement.xy
         orn = tuple(Rotation.from_euler("z", front.yaw).as_quat())
         scene.add_body(BodySpec("cabinet", links, (*self.cab_xy, TABLE_Z + 0.001), orn,
-                                fixed_base=True, attach_on_grasp=True,
+                                fixed_base=True,
                                 passive_joint_force=3.0))
         self.drawer = f"drawer_{self.drawer_of(self.variation)}"
         colour = self.colour_of(self.variation)

@@ -158,7 +158,7 @@ class LiftTray(_LiftTask):
         pl = self.place((hx + 0.006, hy + 0.006))
         self.pos = np.array([pl.x, pl.y, TABLE_Z + 0.006])
         scene.add_body(BodySpec("tray", [Link("base", prims, mass=0.4)], tuple(self.pos),
-                                _yaw_quat(pl.yaw), attach_on_grasp=True))
+                                _yaw_quat(pl.yaw)))
 
     def expert_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
         pose = scene.body_pose("tray")
@@ -257,7 +257,7 @@ class LiftBall(_LiftTask):
             name, colour, xy = balls[int(i)]
             body = scene.add_body(BodySpec(
                 name, [Link("base", [Prim("sphere", (self.radius,), rgba=_rgba(colour))],
-                            mass=0.2)], (float(xy[0]), float(xy[1]), z), attach_on_grasp=True))
+                            mass=0.2)], (float(xy[0]), float(xy[1]), z)))
             # Rolling friction keeps a ball where it was placed until the hands squeeze it.
             pb.changeDynamics(body.body_id, -1, rollingFriction=0.01, spinningFriction=0.01,
                               physicsClientId=scene.client)
@@ -378,7 +378,7 @@ class PickLaptop(_SideGraspLift):
                    limits=(-1.9, 0.0))
         z = TABLE_Z + self.pedestal_h + self.base_h / 2 + 0.001
         scene.add_body(BodySpec("laptop", [base, lid], (pl.x, pl.y, z), _yaw_quat(pl.yaw),
-                                attach_on_grasp=True, passive_joint_force=2.0))
+                                passive_joint_force=2.0))
 
     def grasp_height(self, p: np.ndarray) -> float:
         return float(p[2] + (self.lid_h) / 2)
@@ -406,4 +406,4 @@ class PickPlate(_SideGraspLift):
         plate = Link("base", [Prim("cylinder", (self.thickness, self.edge_y), rgba=rgba)],
                      mass=0.3)
         z = TABLE_Z + self.pedestal_h + self.thickness / 2 + 0.001
-        scene.add_body(BodySpec("plate", [plate], (pl.x, pl.y, z), attach_on_grasp=True))
+        scene.add_body(BodySpec("plate", [plate], (pl.x, pl.y, z)))

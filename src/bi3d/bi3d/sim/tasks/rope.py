@@ -109,7 +109,7 @@ class StraightenRope(Task):
         yaw0 = self.placement.yaw
         body = scene.add_body(BodySpec("rope", links, start,
                                        tuple(pb.getQuaternionFromEuler((0, 0, yaw0))),
-                                       attach_on_grasp=True, passive_joint_force=0.05,
+                                       passive_joint_force=0.05,
                                        friction=0.6))
         bend = self._sample_bend()
         for j, q in enumerate(bend):
