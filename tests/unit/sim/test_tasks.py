@@ -1,3 +1,7 @@
+"""Every task's success predicate (a positive beside near misses, physics state set directly),
+its randomisation and its language. One file past 400 lines on purpose: the same pattern per
+task, sharing one scene and the physics_state helpers."""
+
 import numpy as np
 import pytest
 from physics_state import place as _place

@@ -31,7 +31,7 @@ from bi3d.sim.tasks.base import (
     side_grasp,
     top_down,
 )
-from bi3d.sim.tasks.furniture import hinged_door, open_box
+from bi3d.sim.tasks.furniture import hinged_door, open_box, swing_door_open
 from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
 from bi3d.types import BimanualKeyposeData, Pose
 
@@ -170,12 +170,7 @@ class PutBottleInFridge(Task):
         # trajectory interpolates the finger width, which would close them mid-approach.
         # Pre-grasps stay > CONTACT_MARGIN from objects so their moves avoid collisions.
         kb = KeyposeBuilder(scene)
-        kb.add(offset(handle, dz=0.1))
-        kb.add(handle)
-        kb.add(None, None, left_open=False)
-        for pose in arc:  # short chords of the hinge's circle: the attached door follows
-            kb.add(pose)
-        kb.add(None, None, left_open=True)
+        swing_door_open(kb, handle, arc)
         kb.add(offset(arc[-1], dz=0.1), offset(grasp_r, dx=-0.14))
         kb.add(None, grasp_r)
         kb.add(None, None, right_open=False)

@@ -1,9 +1,11 @@
-"""Collision/visual primitives shared by the articulated furniture (fridge, oven): an open-
-fronted box and a side-hinged door with a handle bar on standoffs."""
+"""What the articulated furniture (fridge, oven) shares: an open-fronted box, a side-hinged
+door with a handle bar on standoffs, and the left hand's keyposes that swing it open."""
 
 from __future__ import annotations
 
 from bi3d.sim.bodies import Prim
+from bi3d.sim.tasks.base import KeyposeBuilder, offset
+from bi3d.types import Pose
 
 Rgba = tuple[float, float, float, float]
 
@@ -33,3 +35,15 @@ def hinged_door(width: float, height: float, wall: float, standoff: float, handl
         door.append(Prim("box", (s, 0.014, 0.014), (-s / 2, hb + sy * (bar / 2 - 0.007), zb),
                          rgba=handle_rgba))
     return door
+
+
+def swing_door_open(kb: KeyposeBuilder, handle: Pose, arc: list[Pose]) -> None:
+    """Left-hand keyposes: above the handle, on it, close, follow ``arc`` (short chords of
+    the hinge's circle, so the held door follows), open. Each gripper change is a keypose of
+    its own, at rest: a planner's trajectory interpolates the finger width."""
+    kb.add(offset(handle, dz=0.1))
+    kb.add(handle)
+    kb.add(None, None, left_open=False)
+    for pose in arc:
+        kb.add(pose)
+    kb.add(None, None, left_open=True)

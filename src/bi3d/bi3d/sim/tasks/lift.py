@@ -9,6 +9,9 @@ the edge whose outward normal points most towards +y, where the left arm stands)
 
 lift_ball is the task whose language decides the goal: a second ball of another colour
 stands beside the named one, and two colours are held out of training (``unseen_variations``).
+
+One file (a little over 400 lines) because the four tasks are one idea: ``_LiftTask``'s
+placement, both-hands-holding success and reset, with each task only its object and grasps.
 """
 
 from __future__ import annotations

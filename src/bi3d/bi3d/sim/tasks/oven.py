@@ -29,7 +29,7 @@ from scipy.spatial.transform import Rotation
 from bi3d.sim.bodies import BodySpec, Link, Prim
 from bi3d.sim.scene import BimanualScene
 from bi3d.sim.tasks.base import TABLE_Z, KeyposeBuilder, Task, offset, side_grasp, top_down
-from bi3d.sim.tasks.furniture import hinged_door, open_box
+from bi3d.sim.tasks.furniture import hinged_door, open_box, swing_door_open
 from bi3d.sim.workspace import Placement, sample_placement
 from bi3d.types import BimanualKeyposeData, Pose
 
@@ -159,12 +159,7 @@ class TakeTrayOutOfOven(Task):
         pulled = offset(grasp, dx=out[0], dy=out[1], dz=0.012)
         # Grippers close and open in keyposes of their own, at rest (see fridge.py).
         kb = KeyposeBuilder(scene)
-        kb.add(offset(handle, dz=0.1))
-        kb.add(handle)
-        kb.add(None, None, left_open=False)
-        for pose in arc:  # short chords of the hinge's circle: the attached door follows
-            kb.add(pose)
-        kb.add(None, None, left_open=True)
+        swing_door_open(kb, handle, arc)
         kb.add(offset(arc[-1], dz=0.1), pre)
         kb.add(None, grasp)
         kb.add(None, None, right_open=False)
