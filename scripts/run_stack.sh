@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The main job: set up, start the bi3d stack (sim bridge, policy server, planner, recorder)
 # as separate processes over DDS on loopback, run a short closed-loop evaluation of the
-# shipped checkpoint, record every episode to an MCAP bag, and print the success table.
+# shipped checkpoint on the PerAct2 benchmark's evaluation episodes (its seeds and variations,
+# bi3d.eval.benchmark), record every episode to an MCAP bag, and print the success table.
 #
 #   scripts/run_stack.sh [--checkpoint PT] [--tasks "a b"] [--episodes N] [--out DIR]
-#                        [--step-limit N]
+#                        [--step-limit N] [--split eval|eval_unseen]
 #
 # Ctrl-C (or the end of the evaluation) stops every node cleanly; bags are finalised.
 set -euo pipefail
@@ -14,6 +15,7 @@ OUT="$ROOT/runs/$(date +%Y%m%d_%H%M%S)"
 EPISODES=2
 TASKS=""
 STEP_LIMIT=25  # PerAct2 keypose limit
+SPLIT=eval
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --checkpoint) CHECKPOINT="$2"; shift 2 ;;
@@ -21,7 +23,8 @@ while [[ $# -gt 0 ]]; do
     --episodes) EPISODES="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
     --step-limit) STEP_LIMIT="$2"; shift 2 ;;
-    -h|--help) sed -n 2,9p "$0"; exit 0 ;;
+    --split) SPLIT="$2"; shift 2 ;;
+    -h|--help) sed -n 2,10p "$0"; exit 0 ;;
     *) echo "unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -65,8 +68,8 @@ start planner
 start policy -p checkpoint:="$CHECKPOINT"
 
 # shellcheck disable=SC2086  # TASKS is a list of names
-bi3d_evaluate --tasks $TASKS --episodes "$EPISODES" --out "$OUT/eval" --require-recorder \
-  --title "closed loop, $(basename "$CHECKPOINT")"
+bi3d_evaluate --benchmark peract2 --split "$SPLIT" --tasks $TASKS --episodes "$EPISODES" \
+  --out "$OUT/eval" --require-recorder --title "closed loop, $(basename "$CHECKPOINT")"
 stop_all
 bi3d_bag_info "$OUT"/bags/* | grep -E "^(bag|messages|metadata)" || true
 echo "[run_stack] success table: $OUT/eval/results.md, bags: $OUT/bags"

@@ -23,7 +23,7 @@ if [[ ! -x "$VENV/bin/python" || "$(cat "$VENV/.bi3d-pins" 2>/dev/null)" != "$pi
   deps="$(mktemp -d)"
   cp -rL "$ROOT/src/bi3d" "$deps/bi3d"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "$deps/bi3d[policy,test]" -c "$ROOT/constraints.txt"
+    "$deps/bi3d[policy,ray,test]" -c "$ROOT/constraints.txt"
   rm -rf "$deps"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
     -r "$ROOT/requirements-nodeps.txt"

@@ -11,6 +11,7 @@ import pytest
 from bi3d.eval import benchmark as bm
 from bi3d.eval.benchmark import PERACT2, BenchmarkProtocol, Split
 from bi3d.eval.benchmark_cli import EXPERT, RunConfig, main, run_benchmark
+from bi3d.eval.parallel import Engine, ParallelConfig
 from bi3d.sim.tasks import TASKS
 
 
@@ -59,13 +60,19 @@ def test_episodes_refuse_tasks_outside_the_benchmark_and_too_many_seeds():
         small.episodes(Split.EVAL_SEEN, count=26)
 
 
-def test_parallel_workers_give_the_same_results_as_one():
+def test_parallel_workers_and_ray_give_the_same_results_as_one():
     eps = PERACT2.episodes(Split.EVAL_SEEN, ["push_box"], count=2)
     cfg = RunConfig(EXPERT, step_limit=25)
-    one = sorted(run_benchmark(eps, cfg, 1, progress=False), key=lambda r: r.seed)
-    two = sorted(run_benchmark(eps, cfg, 2, progress=False), key=lambda r: r.seed)
-    assert [(r.seed, r.success, r.steps, r.state) for r in one] == \
-        [(r.seed, r.success, r.steps, r.state) for r in two]
+
+    def outcomes(parallel: ParallelConfig) -> list[tuple]:
+        results = sorted(run_benchmark(eps, cfg, parallel, progress=False),
+                         key=lambda r: r.seed)
+        return [(r.seed, r.success, r.steps, r.state) for r in results]
+
+    one = outcomes(ParallelConfig(1))
+    assert [seed for seed, *_ in one] == [e.seed for e in eps]
+    assert outcomes(ParallelConfig(2)) == one
+    assert outcomes(ParallelConfig(2, Engine.RAY)) == one  # a local Ray instance
 
 
 def test_cli_writes_the_table_beside_the_published_rows(tmp_path):

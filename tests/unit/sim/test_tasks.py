@@ -235,31 +235,40 @@ def test_push_box_success_needs_the_box_in_its_area(scene, variation):
     assert not task.success(scene), "pushed 6 cm beside the area"
     _place(scene, "box", (*task.placement.xy, z))
     assert not task.success(scene), "not pushed at all"
+    _place(scene, "box", (*np.asarray(task.distractor), z))
+    assert not task.success(scene), "pushed into the other colour's area"
 
 
-def test_push_box_is_placed_over_the_workspace_turned_and_the_area_ahead_of_it(scene):
+def test_push_box_is_placed_over_the_workspace_turned_and_both_areas_ahead_of_it(scene):
     task = make_task("push_box")
-    xs, ys, yaws = [], [], []
+    xs, ys, yaws, far_flags = [], [], [], []
     for seed in range(10):
         task.reset(scene, seed % task.num_variations, seed)
         pl = task.placement
         assert WORKSPACE_X[0] <= pl.x <= WORKSPACE_X[1]
         assert WORKSPACE_Y[0] <= pl.y <= WORKSPACE_Y[1]
         assert abs(pl.yaw) <= np.deg2rad(10.0)
-        # The box stands turned by the placement's yaw, its area push_distance ahead of it
-        # along the box's own axis, turned with it.
-        for body in ("box", "target"):
+        # The box stands turned by the placement's yaw, its two areas ahead of it along the
+        # box's own axis, turned with it: the named colour's near or far, the other not.
+        for body in ("box", "target", "distractor_area"):
             yaw = Rotation.from_quat(scene.body_pose(body).orientation_xyzw).as_euler("ZYX")[0]
             assert abs(yaw - pl.yaw) < np.deg2rad(1.0), body
         axis, _ = _box_frame(task)
-        assert np.allclose(task.target, pl.xy + task.push_distance * axis)
+        near, far = (pl.xy + d * axis for d in task.push_distances)
+        want = (far, near) if task.target_is_far else (near, far)
+        assert np.allclose(task.target, want[0]) and np.allclose(task.distractor, want[1])
         assert np.allclose(scene.body_pose("target").position[:2], task.target)
+        assert np.allclose(scene.body_pose("distractor_area").position[:2], task.distractor)
+        assert task.distractor_colour != task.targets[task.variation]
+        far_flags.append(task.target_is_far)
         xs.append(pl.x)
         ys.append(pl.y)
         yaws.append(pl.yaw)
     # The spread is the workspace's, not a few centimetres around one spot.
     assert np.ptp(xs) > 0.15 and np.ptp(ys) > 0.2
     assert min(yaws) < np.deg2rad(-3.0) and max(yaws) > np.deg2rad(3.0)
+    # Near and far targets both occur: the distance is the instruction's to tell.
+    assert any(far_flags) and not all(far_flags)
 
 
 def test_push_box_expert_pushes_along_the_box_axis(scene):

@@ -4,6 +4,7 @@ worker, and write the PerAct2-style table (per task and average) beside publishe
     bi3d_benchmark --agent expert-motion --out runs/bench_expert          # demo-expert success
     bi3d_benchmark --agent expert --tasks lift_ball push_box --out r      # expert via planner
     bi3d_benchmark --agent checkpoints/bi3d_cpu.pt --workers 2 --out r    # a trained policy
+    bi3d_benchmark --agent expert --engine ray --ray-address auto --workers 64 --out r
 
 Each episode runs in a fresh process (``run_benchmark`` says why), so a (task, variation,
 seed) gives the same result with any ``--workers``. Agents: ``expert-motion`` is the
@@ -23,7 +24,6 @@ import shlex
 import sys
 import time
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +32,7 @@ from tqdm import tqdm
 from bi3d.codes import EpisodeErrorCode, EpisodeState, Failure
 from bi3d.eval.benchmark import BENCHMARKS, BenchmarkProtocol, EpisodeSpec, Split
 from bi3d.eval.closed_loop import EpisodeResult, StageTimes
+from bi3d.eval.parallel import Engine, ParallelConfig, run_parallel
 from bi3d.eval.report import markdown_table, write_report
 
 EXPERT_MOTION = "expert-motion"
@@ -117,22 +118,23 @@ def _run_one(ep: EpisodeSpec) -> EpisodeResult:
     return _worker.run(ep)
 
 
-def run_benchmark(episodes: list[EpisodeSpec], cfg: RunConfig, workers: int = 1,
+def run_benchmark(episodes: list[EpisodeSpec], cfg: RunConfig,
+                  parallel: ParallelConfig | None = None,
                   progress: bool = True) -> Iterator[EpisodeResult]:
-    """Results of ``episodes`` in their order, ``workers`` at a time.
+    """Results of ``episodes`` as each finishes, ``parallel.workers`` at a time.
 
     Every episode runs in a fresh process: OMPL's random generator is process-wide and
     cannot be re-seeded, so an episode's plans would otherwise depend on the episodes that
     ran before it in the same process. A fresh process makes (task, variation, seed) give
-    the same result whatever the number of workers or the order.
+    the same result whatever the number of workers, the engine or the order.
     """
     bar = tqdm(total=len(episodes), desc="episodes", unit="ep", disable=not progress)
     try:
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(cfg,),
-                                 max_tasks_per_child=1) as pool:
-            for result in pool.map(_run_one, episodes):
-                yield result
-                bar.update()
+        for result in run_parallel(_run_one, episodes, parallel or ParallelConfig(),
+                                   initializer=_init_worker,
+                                   initargs=(cfg,), fresh_process=True):
+            yield result
+            bar.update()
     finally:
         bar.close()
 
@@ -147,7 +149,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    choices=[s.value for s in Split])
     p.add_argument("--tasks", nargs="+", help="a subset of the benchmark's tasks")
     p.add_argument("--episodes", type=int, help="episodes per task (default: the split's)")
-    p.add_argument("--workers", type=int, default=1, help="parallel episodes (processes)")
+    p.add_argument("--workers", type=int, default=1, help="episodes at once")
+    p.add_argument("--engine", default=Engine.PROCESSES.value, choices=[e.value for e in Engine],
+                   help="processes on this machine, or Ray tasks (bi3d[ray])")
+    p.add_argument("--ray-address", help="with --engine ray: the cluster to join ('auto' or "
+                   "ray://host:10001); default: a local Ray instance for the run")
     p.add_argument("--step-limit", type=int, help="keyposes per episode (default: protocol)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     p.add_argument("--out", type=Path, required=True, help="report directory")
@@ -155,8 +161,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.agent not in (EXPERT, EXPERT_MOTION) and not Path(args.agent).is_file():
         p.error(f"--agent {args.agent!r} is neither an expert nor a checkpoint file")
-    if args.workers < 1:
-        p.error("--workers must be >= 1")
+    try:
+        args.parallel = ParallelConfig(args.workers, Engine(args.engine), args.ray_address)
+    except ValueError as err:
+        p.error(str(err))
     return args
 
 
@@ -175,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = RunConfig(args.agent, args.step_limit or protocol.keypose_limit, args.threads)
     results = []
     try:
-        for r in run_benchmark(episodes, cfg, args.workers):
+        for r in run_benchmark(episodes, cfg, args.parallel):
             results.append(r)
             if not r.success:
                 tqdm.write(f"{r.task} v{r.variation} seed {r.seed}: {r.outcome}"

@@ -2,8 +2,9 @@
 
 Each episode (task, variation, seed) is reproducible: the variation cycles with the seed
 over the task's training variations (held-out ones excluded) unless ``--variation`` fixes
-it. Episodes run in parallel processes (one simulator each) with a progress bar; the
-throughput is printed at the end.
+it. Episodes run in parallel (one simulator per worker; ``--workers``, on this machine's
+processes or, with ``--engine ray``, on a Ray cluster) with a progress bar; the throughput
+is printed at the end.
 
     bi3d_generate_demos --tasks lift_ball push_box --episodes 20 --out data/demos
     bi3d_generate_demos --protocol train --out data/demos/train    # the standard 100-demo set
@@ -19,12 +20,12 @@ import argparse
 import os
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
+from bi3d.eval.parallel import Engine, ParallelConfig, run_parallel
 from bi3d.sim.tasks import TASKS, make_task
 from bi3d.types import JointStateData
 
@@ -134,13 +135,23 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--variation", type=int, default=None,
                         help="fix the variation (default: seed %% number of variations)")
     parser.add_argument("--image-size", type=int, default=128, choices=(64, 128, 256))
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="episodes at once")
+    parser.add_argument("--engine", default=Engine.PROCESSES.value,
+                        choices=[e.value for e in Engine],
+                        help="processes on this machine, or Ray tasks (bi3d[ray])")
+    parser.add_argument("--ray-address", help="with --engine ray: the cluster to join ('auto' "
+                        "or ray://host:10001); default: a local Ray instance for the run")
     parser.add_argument("--out", type=Path, required=True, help="folder for the bags")
     args = parser.parse_args(argv)
     if args.protocol and (args.seed_start != TRAIN_SEED_START or args.variation is not None):
         parser.error("--protocol fixes seeds and variations: drop --seed-start/--variation")
-    if (args.episodes is not None and args.episodes < 1) or args.workers < 1:
-        parser.error("--episodes and --workers must be >= 1")
+    if args.episodes is not None and args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    try:
+        args.parallel = ParallelConfig(args.workers, Engine(args.engine), args.ray_address)
+    except ValueError as err:
+        parser.error(str(err))
     return args
 
 
@@ -170,18 +181,17 @@ def main(argv: list[str] | None = None) -> int:
         jobs = [j for j in jobs if j not in existing]
     started = time.perf_counter()
     outcomes: list[DemoOutcome] = []
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(record_demo, j) for j in jobs]
-        for future in tqdm(as_completed(futures), total=len(futures), desc="demos", unit="demo"):
-            outcome = future.result()
-            outcomes.append(outcome)
-            if not outcome.success:
-                tqdm.write(f"expert failed: {outcome.job.task} seed {outcome.job.seed} "
-                           f"{outcome.error}")
+    for outcome in tqdm(run_parallel(record_demo, jobs, args.parallel), total=len(jobs),
+                        desc="demos", unit="demo"):
+        outcomes.append(outcome)
+        if not outcome.success:
+            tqdm.write(f"expert failed: {outcome.job.task} seed {outcome.job.seed} "
+                       f"{outcome.error}")
     minutes = (time.perf_counter() - started) / 60
     ok = sum(o.success for o in outcomes)
     print(f"{len(outcomes)} demos ({ok} successful) in {minutes:.2f} min: "
-          f"{len(outcomes) / max(minutes, 1e-9):.1f} demos/min with {args.workers} workers")
+          f"{len(outcomes) / max(minutes, 1e-9):.1f} demos/min with {args.workers} workers "
+          f"({args.engine})")
     for task in tasks:
         mine = [o for o in outcomes if o.job.task == task]
         if mine:

@@ -10,7 +10,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bi3d.geometry import pose_to_matrix
-from bi3d.planning.ik import PandaIK
+from bi3d.planning.collision_world import CollisionWorld
+from bi3d.planning.ik import IKSolution, PandaIK
 from bi3d.robot import ARMS, JOINT_HOME, TABLE_TOP_HEIGHT
 from bi3d.sim.scene import BimanualScene
 from bi3d.types import BimanualKeyposeData, Pose, PrimitiveShape, SceneObjectState
@@ -81,17 +82,62 @@ def _reach_ik(arm: str) -> PandaIK:
     return PandaIK(arm)
 
 
+@cache
+def _reach_world() -> CollisionWorld:
+    """The planner's collision world with no objects: the arms, their links and the table."""
+    return CollisionWorld()
+
+
+def _free_goal(kp: BimanualKeyposeData, k: int) -> list[tuple[int, str]]:
+    """[] when both arms have IK solutions of ``kp`` and some pair of them is free of
+    self-, arm-arm and (unless the keypose ignores it) table collision; else what fails:
+    (k, arm) per arm without IK, or (k, "collision")."""
+    gens = [_reach_ik(arm).solutions(pose.position, pose.orientation_xyzw, JOINT_HOME,
+                                     REACH_RESTARTS, seed=k)
+            for arm, pose in zip(ARMS, kp.poses, strict=True)]
+    sols: list[list[np.ndarray]] = [[], []]
+    live = [True, True]
+
+    def pull(i: int) -> bool:
+        if live[i]:
+            r = next(gens[i])
+            if isinstance(r, IKSolution):
+                sols[i].append(r.q)
+                return True
+            live[i] = False
+        return False
+
+    for i in range(2):
+        pull(i)
+    missing = [(k, arm) for arm, s in zip(ARMS, sols, strict=True) if not s]
+    if missing:
+        return missing
+    world = _reach_world()
+    world.set_ignore_collision(*kp.ignore_collision)
+    tried: set[tuple[int, int]] = set()
+    while True:
+        for a in range(len(sols[0])):
+            for b in range(len(sols[1])):
+                if (a, b) not in tried:
+                    tried.add((a, b))
+                    if world.is_valid(np.concatenate([sols[0][a], sols[1][b]])):
+                        return []
+        if not (pull(0) | pull(1)):
+            return [(k, "collision")]
+
+
 def unreachable_keyposes(keyposes: list[BimanualKeyposeData]) -> list[tuple[int, str]]:
-    """(keypose index, arm) of every target the planner's IK cannot reach within the joint
-    limits (seeded from home, ``REACH_RESTARTS`` restarts); [] when all are reachable."""
-    out = []
-    for k, kp in enumerate(keyposes):
-        for arm, pose in zip(ARMS, kp.poses, strict=True):
-            sol = _reach_ik(arm).solve(pose.position, pose.orientation_xyzw, JOINT_HOME,
-                                       REACH_RESTARTS, seed=k)
-            if not sol.ok:
-                out.append((k, arm))
-    return out
+    """(keypose index, arm or "collision") of every keypose the planner cannot take as a
+    goal: an arm's target out of its IK reach within the joint limits (seeded from home,
+    ``REACH_RESTARTS`` restarts), or no pair of the arms' solutions free of self-, arm-arm
+    and table collision (as the planner's goal check, less the objects, which move during
+    an episode). [] when every keypose is a valid goal.
+
+    Why collisions too: PyBullet's simulated arms do not self-collide, so the expert's
+    Cartesian motion could reach a keypose only a folded-through arm reaches (a bottle
+    next to the right arm's base), which no policy driving the planner could repeat.
+    """
+    return [miss for k, kp in enumerate(keyposes) for miss in _free_goal(kp, k)]
 
 
 def label_contact_keyposes(keyposes: list[BimanualKeyposeData], start_open: tuple[bool, bool],
@@ -159,6 +205,7 @@ class Task(ABC):
         self.seed = 0
         self.rng = np.random.default_rng(0)
         self.instruction = ""
+        self.draws = 0  # placements drawn by the last reset (1 + those rejected on IK)
 
     def reset(self, scene: BimanualScene, variation: int, seed: int) -> str:
         """Rebuild ``scene`` with this task's objects; returns the language instruction."""
@@ -167,13 +214,15 @@ class Task(ABC):
                              f"got {variation}")
         self.scene, self.variation, self.seed = scene, int(variation), int(seed)
         self.rng = np.random.default_rng([self.seed, self.variation])
-        for _ in range(self.max_placements):
+        for draw in range(1, self.max_placements + 1):
+            self.draws = draw
             scene.build()
             self.build(scene)
             for _ in range(self.settle_frames):
                 scene.step_frame()
             scene.frame = 0
-            unreachable = unreachable_keyposes(self.expert_keyposes(scene))
+            unreachable = unreachable_keyposes(label_contact_keyposes(
+                self.reach_keyposes(scene), scene.gripper_open, scene.scene_objects()))
             if not unreachable:
                 break
         else:
@@ -205,6 +254,12 @@ class Task(ABC):
     @abstractmethod
     def expert_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
         """Both arms' keyposes that solve the episode from the state after ``reset``."""
+
+    def reach_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
+        """Keyposes the arms must reach for a placement to be kept: the expert's, unless
+        the choice among goals (a distractor the expert ignores) must not show in where
+        the objects stand."""
+        return self.expert_keyposes(scene)
 
     def keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
         """The expert keyposes with ignore-collision flags on contact motions: what

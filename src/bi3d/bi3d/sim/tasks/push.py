@@ -1,10 +1,10 @@
 """Pushing tasks: push_box (both arms push a heavy box), push_buttons (articulated).
 
 Randomisation follows PerAct2 (its RLBench fork): push_box is a non-static task whose base
-(the box, with its target area in front of it) is placed uniformly on the workspace and
-turned about z by +-10 deg; push_buttons is static: its three buttons are sampled inside
-the workspace at least 10 cm apart, and the variation picks their colours (3 of 18) and
-which two the instruction names.
+(the box, with its target area and a distractor area in front of it) is placed uniformly on
+the workspace and turned about z by +-10 deg; push_buttons is static: its three buttons are
+sampled inside the workspace at least 10 cm apart, and the variation picks their colours
+(3 of 18) and which two the instruction names.
 """
 
 from __future__ import annotations
@@ -27,26 +27,32 @@ def _yaw(orientation_xyzw: np.ndarray) -> float:
 
 
 class PushBox(Task):
-    """Push a large box with both hands into a target area in front of it.
+    """Push a large box with both hands into the named one of two areas ahead of it.
 
     The box's centre is sampled over the whole workspace (0.35 m x 0.5 m) with yaw in
-    +-10 deg (PerAct2's ``base_rotation_bounds``); the target area lies ``push_distance``
-    ahead of it along the box's own x axis. The box's footprint is not kept inside the
-    workspace: at 0.16 m x 0.34 m (0.19 m radius) it would fit only on x = 0.475 m and
-    y within +-6 cm, so the range is the workspace itself and placements whose pushes the
-    arms cannot reach are rejected on IK by ``Task.reset``: the hands end 0.1 m beyond the
-    box's start, so box centres past x ~ 0.57 m are rejected (measured over train seeds
-    0..99: accepted x 0.30..0.57 m, y -0.24..0.25 m, 1.45 draws per reset on average).
+    +-10 deg (PerAct2's ``base_rotation_bounds``). Two coloured areas lie ahead of it along
+    the box's own x axis, one ``push_distances[0]`` and one ``push_distances[1]`` away;
+    the variation names the target's colour, and which of the two it is (near or far) and
+    the other area's colour are drawn per episode, so only the instruction tells how far
+    to push (PerAct2's push_box has one area; the second is this suite's distractor).
+
+    The box's footprint is not kept inside the workspace: at 0.16 m x 0.34 m (0.19 m
+    radius) it would fit only on x = 0.475 m and y within +-6 cm, so the range is the
+    workspace itself and placements whose pushes the arms cannot reach are rejected on IK
+    by ``Task.reset``. Both pushes are checked (``reach_keyposes``) whichever area is the
+    target, so where the box stands says nothing about which one the instruction names:
+    the far push ends the hands 0.16 m beyond the box's start, so box centres past
+    x ~ 0.5 m are rejected (docs/results/benchmark.md gives the accepted range).
     """
 
     name = "push_box"
-    targets = ("red", "green", "blue")  # the area's colour, named by the instruction
+    targets = ("red", "green", "blue")  # the target area's colour, named by the instruction
     num_variations = len(targets)
     size = (0.16, 0.34, 0.1)
-    area = (0.2, 0.36)  # the target area's extents (m) along the box's x and y
+    area = (0.11, 0.36)  # each area's extents (m) along the box's x and y
     yaw_bound = np.deg2rad(10.0)
-    push_distance = 0.2
-    tolerance = 0.05
+    push_distances = (0.12, 0.25)  # m from the box's start to the near and far area
+    tolerance = 0.045  # < half the areas' spacing: a box in one area is never in the other
     hand_spread = 0.11  # m from the box's midline to each hand: 22 cm apart they clear
 
     def instruction_templates(self, variation: int) -> list[str]:
@@ -59,28 +65,42 @@ class PushBox(Task):
         # A point base: the box's centre takes the whole workspace (see the class doc).
         self.placement: Placement = sample_placement(self.rng, (0.0, 0.0), self.yaw_bound)
         yaw = self.placement.yaw
-        self.target = self.placement.to_world((self.push_distance, 0.0))
+        others = [t for t in self.targets if t != c]
+        self.distractor_colour = others[int(self.rng.integers(len(others)))]
+        self.target_is_far = bool(self.rng.integers(2))
+        near, far = (self.placement.to_world((d, 0.0)) for d in self.push_distances)
+        self.target, self.distractor = (far, near) if self.target_is_far else (near, far)
         quat = tuple(Rotation.from_euler("z", yaw).as_quat())
-        scene.add_body(BodySpec("target", [Link("base", [Prim(
-            "box", (*self.area, 0.002), rgba=COLOURS[c], collide=False)], mass=0.0)],
-            (*self.target, TABLE_Z + 0.001), quat, fixed_base=True, graspable=False))
+        for body, colour, xy in (("target", c, self.target),
+                                 ("distractor_area", self.distractor_colour, self.distractor)):
+            scene.add_body(BodySpec(body, [Link("base", [Prim(
+                "box", (*self.area, 0.002), rgba=COLOURS[colour], collide=False)], mass=0.0)],
+                (*xy, TABLE_Z + 0.001), quat, fixed_base=True, graspable=False))
         scene.add_body(BodySpec("box", [Link("base", [Prim(
             "box", self.size, rgba=(0.6, 0.45, 0.3, 1))], mass=1.0)],
             (*self.placement.xy, TABLE_Z + self.size[2] / 2), quat, friction=0.4,
             graspable=False))
+
+    def reach_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
+        """The pushes to both areas: the target's may not give away which one it is."""
+        return [*self._pushes_to(scene, self.target), *self._pushes_to(scene, self.distractor)]
 
     def success(self, scene: BimanualScene) -> bool:
         p = scene.body_pose("box").position
         return bool(np.linalg.norm(p[:2] - self.target) < self.tolerance)
 
     def expert_keyposes(self, scene: BimanualScene) -> list[BimanualKeyposeData]:
+        return self._pushes_to(scene, self.target)
+
+    def _pushes_to(self, scene: BimanualScene, goal: np.ndarray) -> list[BimanualKeyposeData]:
+        """Both hands' keyposes that push the box from where it stands to ``goal`` (x, y)."""
         pose = scene.body_pose("box")
         p, yaw = pose.position, _yaw(pose.orientation_xyzw)
         axis = np.array([np.cos(yaw), np.sin(yaw)])  # the box's own x: the push direction
         side = np.array([-axis[1], axis[0]])
-        # Push the rest of the way to the target along the box's axis (the box may have
+        # Push the rest of the way to the goal along the box's axis (the box may have
         # settled a little off where it was placed).
-        push = float((self.target - p[:2]) @ axis)
+        push = float((goal - p[:2]) @ axis)
         back = p[:2] - (self.size[0] / 2 + 0.015) * axis
         z = TABLE_Z + 0.04
         # The hand's yaw follows the box, so its narrow side faces the box's back face.
