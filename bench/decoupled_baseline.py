@@ -74,7 +74,8 @@ class DecoupledBaseline:
         path = p.simplify_checked(raw, check, res)
         timing.simplify += time.perf_counter() - t
         t = time.perf_counter()
-        timed = parameterize(path, p.vel_limit[:N], p.acc_limit[:N])
+        timed = parameterize(path, p.vel_limit[:N], p.acc_limit[:N], check, res,
+                             p.config.blend_tolerance)
         timing.parameterise += time.perf_counter() - t
         return timed
 

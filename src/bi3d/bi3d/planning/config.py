@@ -25,6 +25,10 @@ class PlannerConfig:
     simplify_shortcuts: random shortcut attempts after greedy vertex reduction.
     sample_period: seconds between trajectory points (plus every segment end).
     gripper_duration: seconds for the fingers to open or close after arrival.
+    blend_tolerance: farthest (rad, Euclidean over 14-D) the time-parameterised motion may
+        pass from a path vertex instead of stopping on it (trajectory.parameterize; every
+        blend is collision-checked, one that collides is shrunk, then a stop). 0 stops at
+        every vertex.
     contact_tolerance: penetration (m) tolerated as touching (sim contacts rest ~1 mm deep).
     start_contact_depth: deepest penetration (m) of a contact the robot already has at the
         start with an object or the table that is allowed along the motion, no deeper than
@@ -42,6 +46,7 @@ class PlannerConfig:
     simplify_shortcuts: int = 30
     sample_period: float = 0.02
     gripper_duration: float = 0.5
+    blend_tolerance: float = 0.1
     contact_tolerance: float = 1e-3
     start_contact_depth: float = 0.01
 
@@ -89,6 +94,11 @@ class PlannerConfig:
         check(
             finite("gripper_duration") and 0 < self.gripper_duration <= 10,
             f"gripper_duration={self.gripper_duration!r}: give seconds, 0 < t <= 10",
+        )
+        check(
+            finite("blend_tolerance") and 0 <= self.blend_tolerance <= 0.5,
+            f"blend_tolerance={self.blend_tolerance!r}: give rad, 0..0.5 (0.1 recommended; "
+            "0 stops at every path vertex)",
         )
         check(
             finite("contact_tolerance") and 0 <= self.contact_tolerance <= 0.01,

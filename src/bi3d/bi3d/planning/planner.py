@@ -5,7 +5,8 @@ inferred, ignore-collision flags per arm) -> check the start, allowing the robot
 contacts with objects and the table up to ``start_contact_depth`` -> IK per arm
 (collision-free goal over a few IK solutions) -> straight-line attempt, else OMPL
 RRTConnect in 14-D -> simplify -> re-check every interpolated point ->
-time-parameterise -> append the gripper action. As in PerAct/RLBench, the gripper action of
+time-parameterise (toppra, blending through vertices where the blend is collision-free)
+-> append the gripper action. As in PerAct/RLBench, the gripper action of
 a keypose runs once the arms have arrived: each gripper holds its current command while the
 arms move (fully closed when its fingers are closed, e.g. on a held object; else open),
 then opens or closes at the goal. Every failure comes back as a PlanResult, never raised.
@@ -38,7 +39,7 @@ from bi3d.planning.rrt import (
     seed_ompl,
     simplify,
 )
-from bi3d.planning.trajectory import parameterize, with_gripper_phase
+from bi3d.planning.trajectory import TimeParameterisedPath, parameterize, with_gripper_phase
 from bi3d.planning.validation import LOWER14, UPPER14, InvalidInputError, Target, validate_request
 from bi3d.types import BimanualKeyposeData, JointTrajectoryData, SceneObjectState
 
@@ -194,7 +195,7 @@ class BimanualPlanner:
         for refine, res in enumerate((cfg.checking_resolution, cfg.checking_resolution / 4)):
             path, direct = self._motion(start, goal, res, refine > 0, timing)
             t = time.perf_counter()
-            sampled = parameterize(path, self.vel_limit, self.acc_limit).sample(cfg.sample_period)
+            sampled = self.parameterise(path, res).sample(cfg.sample_period)
             if all(self.world.is_valid(q) for q in sampled[1]):
                 break
             timing.parameterise += time.perf_counter() - t
@@ -208,6 +209,14 @@ class BimanualPlanner:
             )
         timing.parameterise += time.perf_counter() - t
         return path, sampled, direct
+
+    def parameterise(self, path: np.ndarray, resolution: float) -> TimeParameterisedPath:
+        """The checked path (K, 14) in time: toppra through collision-checked blends at the
+        vertices (trajectory.parameterize, with this planner's world and limits). A method so
+        that a benchmark's baseline planner can put another parameterisation in its place
+        (bench/trapezoid_baseline.py, the old stop-at-every-vertex trapezoid)."""
+        return parameterize(path, self.vel_limit, self.acc_limit, self.world.is_valid,
+                            resolution, self.config.blend_tolerance)
 
     def _motion(
         self, start: np.ndarray, goal: np.ndarray, res: float, fine: bool, timing: PlanTiming
