@@ -178,7 +178,7 @@ def test_colliding_blend_falls_back_to_an_exact_stop_on_the_checked_path():
     assert timed.stops == (2,)  # only the corner with the obstacle
     assert timed.blend_tolerance[1] == BLEND_TOLERANCE == timed.blend_tolerance[3]
     assert timed.blend_tolerance[2] == 0.0
-    times, q, qd, _ = timed.sample(0.02)
+    _, q, qd, _ = timed.sample(0.02)
     # The motion stops on vertex 2 exactly, and never enters the obstacle.
     at = np.flatnonzero(np.all(q == path[2], axis=1))
     assert len(at) == 1 and np.all(qd[at[0]] == 0)

@@ -24,10 +24,10 @@ u_out (``_blend_coeffs``), so that
 
 toppra enforces its constraints at grid points (piece junctions are grid points). Between
 them, on a blend, velocity and acceleration can exceed what the grid points see by a little,
-so a run with blends gets the limits times LIMIT_MARGIN, and every run is evaluated at four
-points per grid interval and slowed uniformly by any excess over the limits it was given
-(velocities scale by 1/k, accelerations by 1/k^2). On a single straight line toppra is exact
-and gets the full limits: the result is the old trapezoid's time-optimal profile.
+so a run with blends gets the limits times LIMIT_MARGIN, and every run is evaluated at
+PROBES_PER_INTERVAL points per grid interval and slowed uniformly by any excess over the
+limits it was given (velocities scale by 1/k, accelerations by 1/k^2). On a single straight
+line toppra is exact and gets the full limits: the old trapezoid's time-optimal profile.
 
 The simulator interpolates linearly between the samples; on a blend those chords cut the
 curve slightly (bench/bench_timing.py measures by how much), and the planner re-checks
@@ -64,13 +64,20 @@ BLEND_TOLERANCE = 0.1  # rad (Euclidean, joint space): default farthest a blend 
 # Blend tolerances tried per vertex, as fractions of the tolerance asked for; after the last
 # the vertex is an exact stop. A quarter keeps a blend where a tight corner is near contact.
 BLEND_RETRIES = (1.0, 0.25)
-GRID_STEP = 0.02  # rad of path length between toppra grid points
-MIN_PIECE_INTERVALS = 4  # grid intervals per path piece (line or blend), at least
+# rad of path length between toppra grid points; on bench/data/planning_queries.json, 0.02
+# shortened the durations by 0.01% and took 1.5x the compute.
+GRID_STEP = 0.04
+MIN_LINE_INTERVALS = 4  # grid intervals per straight piece, at least
+# ... and per blend: its curvature rises and falls again within it (h'(tau) = 6 tau (1 - tau)),
+# and toppra sees it only at grid points; with 4 per blend the acceleration between them
+# was up to 1% over what toppra was given (a short blend of a crossed-arm path).
+MIN_BLEND_INTERVALS = 16
+PROBES_PER_INTERVAL = 8  # points per grid interval where the result is checked
 # toppra gets the limits times this and the result is checked against the same, between
-# grid points too: what toppra cannot see between its grid points (velocity bulging, the
-# blends' varying curvature: up to 0.03% over, sampled at 2 kHz, on the paths of
-# bench/data/planning_queries.json without this margin) stays under the real limits.
-LIMIT_MARGIN = 0.995
+# grid points too, so that what even that check misses stays under the real limits. On the
+# paths of bench/data/planning_queries.json, sampled at 2 kHz: without margin or check up
+# to 1.3% over, with the check and no margin up to 0.003% over.
+LIMIT_MARGIN = 0.999
 MAX_GRID_POINTS = 2000  # per rest-to-rest run: bounds toppra's work on very long paths
 _STRAIGHT = 1e-9  # |u_out - u_in| below this: the vertex is not a corner
 _REVERSAL = 1e-6  # |u_out + u_in| below this: the path doubles back, stop there
@@ -173,9 +180,11 @@ def _blended_run(vertices: np.ndarray, d: np.ndarray) -> PolynomialPath:
 def _gridpoints(path: PolynomialPath) -> np.ndarray:
     """Grid points: every piece junction, pieces split into steps of at most GRID_STEP."""
     lengths = np.diff(path.breaks)
-    n = np.maximum(MIN_PIECE_INTERVALS, np.ceil(lengths / GRID_STEP)).astype(int)
+    curved = np.any(path.coeffs[:, 2:] != 0, axis=(1, 2))
+    least = np.where(curved, MIN_BLEND_INTERVALS, MIN_LINE_INTERVALS)
+    n = np.maximum(least, np.ceil(lengths / GRID_STEP)).astype(int)
     if n.sum() + 1 > MAX_GRID_POINTS:  # a very long path: coarser, junctions kept
-        n = np.maximum(MIN_PIECE_INTERVALS, (n * MAX_GRID_POINTS / n.sum()).astype(int))
+        n = np.maximum(least, (n * MAX_GRID_POINTS / n.sum()).astype(int))
     parts = [b0 + (b1 - b0) * np.arange(k) / k
              for b0, b1, k in zip(path.breaks[:-1], path.breaks[1:], n, strict=True)]
     return np.concatenate([*parts, path.breaks[-1:]])
@@ -351,7 +360,7 @@ def _toppra_run(vertices: np.ndarray, d: np.ndarray, vel_limit: np.ndarray,
     t = np.concatenate([[0.0], np.cumsum(2.0 * ds / speed)])
     run = _Run(path, grid, sd, t, u, 0.0)
     # Limits where toppra does not enforce them exactly: slow down by the excess.
-    frac = np.array([0.0, 0.25, 0.5, 0.75])[:, None]
+    frac = (np.arange(PROBES_PER_INTERVAL) / PROBES_PER_INTERVAL)[:, None]
     probe = np.concatenate([(t[:-1] + frac * np.diff(t)).ravel(), t[-1:]])
     _, qd, qdd = run.evaluate(probe)
     excess = max(float(np.max(np.abs(qd) / vel_limit)),
