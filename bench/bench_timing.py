@@ -80,7 +80,7 @@ class EpisodeRow:
     planned_s: float  # sum of the executed trajectories' durations
     executed_s: float  # simulated time executing them (frames x frame_dt)
     execute_wall_s: float
-    plan_wall_s: float
+    plan_wall_s: float  # the bench's own measuring left out
     outcome: str
     paths: list[PathRow] = field(default_factory=list)
 
@@ -140,9 +140,12 @@ class _RecordingPlanner(BimanualPlanner):
     def __init__(self, config: PlannerConfig) -> None:
         super().__init__(config)
         self.rows: list[PathRow] = []
+        self.measure_s = 0.0  # wall time of the measuring, to leave out of the plan time
 
     def parameterise(self, path: np.ndarray, resolution: float) -> TimeParameterisedPath:
-        self.rows.append(_measure(self, path, "episode", False))
+        t = time.perf_counter()
+        self.rows.append(_measure(self, path, "episode", True))
+        self.measure_s += time.perf_counter() - t
         return super().parameterise(path, resolution)
 
 
@@ -171,10 +174,12 @@ def _episode(args: tuple[str, int, int, str, int]) -> EpisodeRow:
     expert = ExpertKeyposes(sim)
     r = run_episode(sim, planner, expert, task, variation, seed, step_limit,
                     on_reset=expert.reset)
-    rows = planner.rows if isinstance(planner, _RecordingPlanner) else []
+    rows, measure_s = [], 0.0
+    if isinstance(planner, _RecordingPlanner):
+        rows, measure_s = planner.rows, planner.measure_s
     row = EpisodeRow(task, variation, seed, variant, r.success, r.steps, sim.planned,
-                     sim.frames * sim.scene.config.frame_dt, r.times.execute, r.times.plan,
-                     r.outcome, rows)
+                     sim.frames * sim.scene.config.frame_dt, r.times.execute,
+                     r.times.plan - measure_s, r.outcome, rows)
     planner.close()
     sim.close()
     return row
@@ -192,13 +197,19 @@ def run_episodes(benchmark: str, split: str, tasks: list[str] | None,
 
 
 def _ratio(new: list[float], old: list[float]) -> str:
-    r = np.array(new) / np.array(old)
-    return f"median ratio new/old {np.median(r):.3f} (min {r.min():.3f}, max {r.max():.3f})"
+    """Median (min, max) of new/old over the pairs that take time (no motion: no ratio)."""
+    pairs = [(n, o) for n, o in zip(new, old, strict=True) if o > 0]
+    r = np.array([n / o for n, o in pairs])
+    text = f"median ratio new/old {np.median(r):.3f} (min {r.min():.3f}, max {r.max():.3f})"
+    return text + (f", {len(new) - len(pairs)} without motion left out" if len(pairs) < len(new)
+                   else "")
 
 
 def report_paths(rows: list[PathRow], title: str) -> None:
     multi = [r for r in rows if r.vertices > 2]
-    print(f"{title}: {len(rows)} paths, {len(multi)} with interior vertices "
+    still = sum(r.old_s == 0 for r in rows)
+    print(f"{title}: {len(rows)} paths ({still} without arm motion), {len(multi)} with "
+          "interior vertices "
           f"(vertices per path: median {np.median([r.vertices for r in rows]):.0f}, "
           f"max {max(r.vertices for r in rows)})")
     for name, sel in (("all paths", rows), ("with interior vertices", multi),
@@ -244,7 +255,7 @@ def report_episodes(rows: list[EpisodeRow]) -> None:
               f"median planned {np.median([r.planned_s for r in sel]):.2f} s, executed "
               f"{np.median([r.executed_s for r in sel]):.2f} s (simulated), execute wall "
               f"{np.median([r.execute_wall_s for r in sel]):.2f} s, plan wall "
-              f"{np.median([r.plan_wall_s for r in sel]):.3f} s")
+              f"{np.median([r.plan_wall_s for r in sel]):.3f} s (measuring left out)")
     old = [v["trapezoid"].executed_s for v in by.values()]
     new = [v["toppra"].executed_s for v in by.values()]
     print(f"  executed (simulated) s per episode: {_ratio(new, old)}; "
