@@ -67,11 +67,12 @@ BLEND_RETRIES = (1.0, 0.25)
 # rad of path length between toppra grid points; on bench/data/planning_queries.json, 0.02
 # shortened the durations by 0.01% and took 1.5x the compute.
 GRID_STEP = 0.04
-MIN_LINE_INTERVALS = 4  # grid intervals per straight piece, at least
-# ... and per blend: its curvature rises and falls again within it (h'(tau) = 6 tau (1 - tau)),
-# and toppra sees it only at grid points; with 4 per blend the acceleration between them
-# was up to 1% over what toppra was given (a short blend of a crossed-arm path).
-MIN_BLEND_INTERVALS = 16
+# Grid intervals per path piece, at least. On a blend the curvature rises and falls again
+# (h'(tau) = 6 tau (1 - tau)) and toppra sees it only at grid points: with 4 per blend the
+# acceleration between them was up to 1% over what toppra was given (a short blend of a
+# crossed-arm path). On a short line the switch from accelerating to braking falls between
+# grid points: 4 per line made a 1 cm motion 0.6% slower than the time-optimal one, 16 0.08%.
+MIN_PIECE_INTERVALS = 16
 PROBES_PER_INTERVAL = 8  # points per grid interval where the result is checked
 # toppra gets the limits times this and the result is checked against the same, between
 # grid points too, so that what even that check misses stays under the real limits. On the
@@ -180,11 +181,9 @@ def _blended_run(vertices: np.ndarray, d: np.ndarray) -> PolynomialPath:
 def _gridpoints(path: PolynomialPath) -> np.ndarray:
     """Grid points: every piece junction, pieces split into steps of at most GRID_STEP."""
     lengths = np.diff(path.breaks)
-    curved = np.any(path.coeffs[:, 2:] != 0, axis=(1, 2))
-    least = np.where(curved, MIN_BLEND_INTERVALS, MIN_LINE_INTERVALS)
-    n = np.maximum(least, np.ceil(lengths / GRID_STEP)).astype(int)
+    n = np.maximum(MIN_PIECE_INTERVALS, np.ceil(lengths / GRID_STEP)).astype(int)
     if n.sum() + 1 > MAX_GRID_POINTS:  # a very long path: coarser, junctions kept
-        n = np.maximum(least, (n * MAX_GRID_POINTS / n.sum()).astype(int))
+        n = np.maximum(MIN_PIECE_INTERVALS, (n * MAX_GRID_POINTS / n.sum()).astype(int))
     parts = [b0 + (b1 - b0) * np.arange(k) / k
              for b0, b1, k in zip(path.breaks[:-1], path.breaks[1:], n, strict=True)]
     return np.concatenate([*parts, path.breaks[-1:]])
