@@ -4,9 +4,9 @@ old rest-to-rest trapezoid that stopped at every vertex (bench/trapezoid_baselin
     source scripts/env.sh
     python bench/bench_timing.py                                 # both parts, defaults
     python bench/bench_timing.py --tasks push_box lift_tray --episodes 2 --split train
-    python bench/bench_timing.py --no-episodes                   # the planning queries only
+    python bench/bench_timing.py --no-episodes                   # parts 1 and 2 only
 
-One run, two parts, each old against new on the same input:
+One run, three parts, each old against new on the same input:
 
 1. Paths: the stored solution paths of bench/data/planning_queries.json (bench_planning.py's
    52 queries, planned by this planner), each time-parameterised both ways in that query's
@@ -16,7 +16,11 @@ One run, two parts, each old against new on the same input:
    from the polyline and of the executed chords (linear interpolation between samples) from
    the curve; the largest joint velocity / acceleration over its limit, sampled at 1 kHz;
    whether every output sample is collision-free.
-2. Episodes: the expert's keyposes through the planner and simulator
+2. Suite paths: the queries of bench/data/planning_suite.json (every expert keypose from the
+   state the expert reached it in, over the PerAct2 evaluation resets; bench_planning_suite.py)
+   planned by the product planner; every path it time-parameterises is parameterised both
+   ways in the planner's collision world of that query. Reported as in part 1.
+3. Episodes: the expert's keyposes through the planner and simulator
    (bi3d.eval.closed_loop.run_episode, as ``bi3d_benchmark --agent expert``), each episode
    run twice, once with the trapezoid planner and once with the product planner, each in
    a fresh process (OMPL's random generator is process-wide). Reported per episode:
@@ -32,6 +36,7 @@ Durations and simulated times are deterministic; compute and wall times are this
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +44,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from bench_planning import OPEN, _load, _objects  # beside this file (on sys.path as a script)
+from bench_planning_suite import QUERIES as SUITE
+from bench_planning_suite import _args as suite_args
 from trapezoid_baseline import TrapezoidPlanner, parameterize_trapezoid
 
 from bi3d import robot
@@ -66,7 +73,8 @@ class PathRow:
     deviation: float = 0.0  # rad, curve from polyline (bound by construction)
     chord: float = 0.0  # rad, linear interpolation between samples from the curve
     over_limit: float = 0.0  # max(|qd| / vmax, |qdd| / amax) at 1 kHz
-    collides: bool = False
+    collides: bool = False  # an output sample of the new trajectory collides
+    old_collides: bool = False  # ... of the old one
 
 
 @dataclass
@@ -114,6 +122,7 @@ def _measure(planner: BimanualPlanner, path: np.ndarray, source: str,
         row.over_limit = max(float(np.max(np.abs(qd) / planner.vel_limit)),
                              float(np.max(np.abs(qdd) / planner.acc_limit)))
     row.collides = not all(planner.world.is_valid(p) for p in q)
+    row.old_collides = not all(planner.world.is_valid(p) for p in old.sample(period)[1])
     return row
 
 
@@ -147,6 +156,17 @@ class _RecordingPlanner(BimanualPlanner):
         self.rows.append(_measure(self, path, "episode", True))
         self.measure_s += time.perf_counter() - t
         return super().parameterise(path, resolution)
+
+
+def run_suite(seed: int) -> tuple[list[PathRow], int, int]:
+    """Part 2: the suite's queries planned by the product planner; (rows, solved, queries)."""
+    queries = json.loads(SUITE.read_text())["queries"]
+    planner = _RecordingPlanner(PlannerConfig(seed=seed))
+    planner.plan(*suite_args(queries[0]))  # warm-up: imports, first IK
+    planner.rows.clear()
+    solved = sum(planner.plan(*suite_args(q)).ok for q in queries)
+    planner.close()
+    return planner.rows, solved, len(queries)
 
 
 def _episode(args: tuple[str, int, int, str, int]) -> EpisodeRow:
@@ -187,7 +207,7 @@ def _episode(args: tuple[str, int, int, str, int]) -> EpisodeRow:
 
 def run_episodes(benchmark: str, split: str, tasks: list[str] | None,
                  episodes: int) -> list[EpisodeRow]:
-    """Part 2: every episode with both variants, one fresh process per run."""
+    """Part 3: every episode with both variants, one fresh process per run."""
     protocol = BENCHMARKS[benchmark]
     specs = protocol.episodes(Split(split), tasks, episodes)
     jobs = [(e.task, e.variation, e.seed, v, protocol.keypose_limit)
@@ -232,7 +252,9 @@ def report_paths(rows: list[PathRow], title: str) -> None:
               f"{max(r.chord for r in rows):.4f} rad")
         print(f"  largest |qd|/vmax or |qdd|/amax at 1 kHz: "
               f"{max(r.over_limit for r in rows):.4f}; "
-              f"paths with a colliding output sample: {sum(r.collides for r in rows)}")
+              f"paths with a colliding output sample: new {sum(r.collides for r in rows)}, "
+              f"old {sum(r.old_collides for r in rows)} (the planner plans such a path again "
+              "at a quarter of the resolution)")
 
 
 def report_episodes(rows: list[EpisodeRow]) -> None:
@@ -270,20 +292,23 @@ def report_episodes(rows: list[EpisodeRow]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0, help="planner seed for part 1")
+    ap.add_argument("--seed", type=int, default=0, help="planner seed for parts 1 and 2")
     ap.add_argument("--benchmark", default="peract2", choices=sorted(BENCHMARKS))
     ap.add_argument("--split", default=Split.TRAIN.value, choices=[s.value for s in Split])
     ap.add_argument("--tasks", nargs="+", default=["push_box", "lift_tray", "pick_laptop"])
     ap.add_argument("--episodes", type=int, default=3, help="episodes per task")
-    ap.add_argument("--no-episodes", action="store_true", help="part 1 only")
+    ap.add_argument("--no-episodes", action="store_true", help="parts 1 and 2 only")
     args = ap.parse_args()
     print("command: python bench/bench_timing.py " + " ".join(sys.argv[1:]))
     print(f"limits: bi3d.robot velocity {robot.JOINT_VELOCITY_LIMIT.tolist()} rad/s, "
           f"acceleration {robot.JOINT_ACCELERATION_LIMIT.tolist()} rad/s^2; "
           f"{PlannerConfig()}")
     report_paths(run_paths(args.seed), "part 1, bench/data/planning_queries.json solutions")
+    rows, solved, n = run_suite(args.seed)
+    report_paths(rows, f"part 2, {SUITE.name}: {solved}/{n} queries planned, every path "
+                 "the planner parameterised")
     if not args.no_episodes:
-        print(f"part 2, expert episodes: {args.benchmark} {args.split}, tasks {args.tasks}, "
+        print(f"part 3, expert episodes: {args.benchmark} {args.split}, tasks {args.tasks}, "
               f"{args.episodes} per task")
         report_episodes(run_episodes(args.benchmark, args.split, args.tasks, args.episodes))
 
