@@ -34,9 +34,10 @@ curve slightly (bench/bench_timing.py measures by how much), and the planner re-
 every sample it sends.
 
 Why toppra and not ruckig: ruckig's community edition plans state to state; intermediate
-waypoints need its cloud/pro version, and a state-to-state motion with non-zero vertex
-velocities leaves the segments with no deviation bound. toppra has no jerk limit; neither had
-the trapezoid. The old rest-to-rest trapezoid lives on only as the benchmark's baseline
+waypoints need Ruckig Pro or its cloud API (the PyPI build's default: a network request per
+trajectory, which the planner must not depend on), and ruckig's waypoint motions leave the
+segments with no deviation bound either way. toppra has no jerk limit; neither had the
+trapezoid. The old rest-to-rest trapezoid lives on only as the benchmark's baseline
 (bench/trapezoid_baseline.py).
 """
 
