@@ -2,7 +2,7 @@
 old rest-to-rest trapezoid that stopped at every vertex (bench/trapezoid_baseline.py).
 
     source scripts/env.sh
-    python bench/bench_timing.py                                 # both parts, defaults
+    python bench/bench_timing.py                                 # all three parts, defaults
     python bench/bench_timing.py --tasks push_box lift_tray --episodes 2 --split train
     python bench/bench_timing.py --no-episodes                   # parts 1 and 2 only
 

@@ -246,6 +246,7 @@ def test_a_planner_asking_for_another_seed_in_this_process_is_refused(planner):
         ({"velocity_scaling": 1.5}, "fraction"),
         ({"seed": -1}, "non-negative"),
         ({"ik_restarts": 1.5}, "integer"),
+        ({"blend_tolerance": -0.1}, "0 stops at every path vertex"),
     ],
 )
 def test_config_validation_says_how_to_fix(kwargs, hint):
