@@ -22,7 +22,6 @@ from bi3d import robot
 from bi3d.planning import BimanualPlanner, PlanResult, PlanStatusCode, PlanTiming
 from bi3d.planning.planner import PlanFailedError, Sampled
 from bi3d.planning.rrt import RRTConnectPlanner, motion_valid
-from bi3d.planning.trajectory import parameterize
 
 N = robot.NUM_ARM_JOINTS
 
@@ -102,7 +101,7 @@ class PrioritizedBaseline:
             path = self._in_order(first, start, goal, timing)
             if path is not None:
                 t = time.perf_counter()
-                sampled = parameterize(path, p.vel_limit, p.acc_limit).sample(
+                sampled = p.parameterise(path, p.config.checking_resolution).sample(
                     p.config.sample_period)
                 timing.parameterise += time.perf_counter() - t
                 return path, sampled, False
