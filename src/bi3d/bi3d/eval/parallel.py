@@ -6,9 +6,10 @@ engines run them with the same ``--workers N`` flag:
 - ``processes``: a ``concurrent.futures.ProcessPoolExecutor`` on this machine.
 - ``ray``: Ray tasks (one CPU each, at most ``workers`` in flight) on a running cluster
   (``--ray-address auto`` or ``ray://host:10001``) or, without an address, on a local Ray
-  instance on loopback started for the run. Ray is an optional dependency (``pip install bi3d[ray]``);
-  why Ray and not a hand-written job queue: it already schedules, restarts and ships
-  results across machines, and the same code runs on a laptop and a cluster.
+  instance on loopback started for the run. Ray is an optional dependency
+  (``pip install bi3d[ray]``); why Ray and not a hand-written job queue: it already
+  schedules, restarts and ships results across machines, and the same code runs on a
+  laptop and a cluster.
 
 ``fresh_process=True`` runs every job in a process of its own (Ray: ``max_calls=1``;
 processes: ``max_tasks_per_child=1``): OMPL's random generator is process-wide and cannot
