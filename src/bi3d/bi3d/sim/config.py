@@ -13,6 +13,8 @@ RENDERERS = ("tiny", "opengl")
 OPTIONAL_CAMERAS: tuple[str, ...] = ("overhead",)
 ALL_CAMERAS: tuple[str, ...] = CAMERA_NAMES + OPTIONAL_CAMERAS
 GRASP_MODES = ("auto", "friction", "attach")
+# Share of the Panda visual mesh faces kept by default (SceneConfig.arm_visual_face_fraction).
+DEFAULT_ARM_VISUAL_FACE_FRACTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,11 @@ class SceneConfig:
     constraint) only for bodies whose spec asks for it (``BodySpec.attach_on_grasp``:
     friction cannot hold them); "friction" never welds; "attach" welds every graspable
     body it holds.
+
+    ``arm_visual_face_fraction``: share of the Panda visual meshes' faces the cameras
+    render (``bi3d.sim.meshes``). The default low-poly copy costs a fraction of the CAD
+    meshes' render time and looks the same at 128-256 px (docs/results/sim.md); 1.0
+    loads pybullet_data's original meshes. Collision meshes are always the originals.
     """
 
     gui: bool = False
@@ -61,6 +68,7 @@ class SceneConfig:
     substeps_per_frame: int = 4  # 240 Hz physics, 60 Hz control/recording
     finger_force: float = 20.0  # N per finger (FIELD-NOTES: holds cubes, bottle, ball)
     grasp_mode: str = "auto"
+    arm_visual_face_fraction: float = DEFAULT_ARM_VISUAL_FACE_FRACTION
     cameras: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self) -> None:
@@ -70,6 +78,9 @@ class SceneConfig:
             raise ValueError("substeps_per_frame must be >= 1 (4 gives 60 Hz control)")
         if self.finger_force <= 0:
             raise ValueError("finger_force must be positive (20 N holds small objects)")
+        if not 0.0 < self.arm_visual_face_fraction <= 1.0:
+            raise ValueError(f"arm_visual_face_fraction={self.arm_visual_face_fraction}: use a "
+                             "value in (0, 1]; 1.0 renders the original meshes")
         if self.grasp_mode not in GRASP_MODES:
             raise ValueError(f"grasp_mode={self.grasp_mode!r}: use one of {list(GRASP_MODES)}")
 

@@ -16,6 +16,7 @@ from bi3d import robot
 from bi3d.geometry import matrix_to_pose, pose_to_matrix
 from bi3d.sim.bodies import BodyFactory, BodySpec, LoadedBody, scene_object_states
 from bi3d.sim.config import SceneConfig
+from bi3d.sim.meshes import panda_urdf
 from bi3d.types import Attachment, JointStateData, Pose, SceneObjectState
 
 ARM_FORCES = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
@@ -32,14 +33,34 @@ _FINGER_SIDES = (1.0, -1.0)
 _SQUEEZE_COS = 0.5
 
 
+def load_static_scenery(client: int) -> tuple[int, int]:
+    """Load the floor and the table into ``client``; returns (plane id, table id).
+
+    The one place that says where they are: the scene loads them first, and the cameras'
+    background renderer (``bi3d.sim.cameras``) loads the same two bodies into a client of
+    its own, so its cached pictures of them are the scene's.
+    """
+    pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+    plane = pb.loadURDF("plane.urdf", physicsClientId=client)
+    table = pb.loadURDF(
+        "table/table.urdf", robot.TABLE_POSITION, pb.getQuaternionFromEuler((0, 0, np.pi / 2)),
+        useFixedBase=True, physicsClientId=client)
+    return plane, table
+
+
 class BimanualScene:
-    """Two Franka Pandas at ``robot.ARM_BASE_POSITIONS`` facing +x over a table."""
+    """Two Franka Pandas at ``robot.ARM_BASE_POSITIONS`` facing +x over a table.
+
+    The arms are drawn with low-poly visual meshes (``SceneConfig.arm_visual_face_fraction``,
+    ``bi3d.sim.meshes``); their collision meshes, joints and inertias are pybullet_data's.
+    """
 
     def __init__(self, config: SceneConfig | None = None) -> None:
         self.config = config or SceneConfig()
         self.client = pb.connect(pb.GUI if self.config.gui else pb.DIRECT)
         self.bodies: dict[str, LoadedBody] = {}
         self.arm_ids: tuple[int, int] = (-1, -1)
+        self.plane_id = -1
         self.table_id = -1
         self._factory: BodyFactory | None = None
         self.build()
@@ -57,14 +78,12 @@ class BimanualScene:
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setTimeStep(self.config.time_step, physicsClientId=c)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
-        pb.loadURDF("plane.urdf", physicsClientId=c)
-        self.table_id = pb.loadURDF(
-            "table/table.urdf", robot.TABLE_POSITION,
-            pb.getQuaternionFromEuler((0, 0, np.pi / 2)), useFixedBase=True, physicsClientId=c)
+        self.plane_id, self.table_id = load_static_scenery(c)
         flags = pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+        urdf = panda_urdf(self.config.arm_visual_face_fraction)
         ids = []
         for arm in robot.ARMS:
-            rid = pb.loadURDF("franka_panda/panda.urdf", robot.ARM_BASE_POSITIONS[arm],
+            rid = pb.loadURDF(urdf, robot.ARM_BASE_POSITIONS[arm],
                               robot.ARM_BASE_ORIENTATION_XYZW, useFixedBase=True,
                               flags=flags, physicsClientId=c)
             # Link 6 touches the hand in every pose, and the fingers touch each other.
@@ -80,6 +99,11 @@ class BimanualScene:
         self._attached: list[dict[str, int]] = [{}, {}]  # per arm: body name -> constraint
         self.frame = 0
         self.reset_arms(np.tile(robot.JOINT_HOME, 2))
+
+    @property
+    def static_body_ids(self) -> tuple[int, int]:
+        """Bodies that never move or change in any task: the floor and the table."""
+        return (self.plane_id, self.table_id)
 
     def add_body(self, spec: BodySpec) -> LoadedBody:
         """Load a task object; its name must be unique in the scene."""
