@@ -4,9 +4,16 @@ Poses are optical frames (x right, y down, z forward) in world. Fixed cameras lo
 shared workspace (the overhead one straight down, image up = +x, right = the right arm);
 wrist cameras ride on each hand (``robot.URDF_HAND_LINK``) looking along
 the approach axis. Depth is metric distance along the optical axis.
+
+Fixed cameras composite each observation over a cached picture of the floor and table
+(``StaticBackground``): the same pixels as a full render, without re-rasterising the two
+bodies that cover most of every fixed view and never move.
 """
 
 from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
 
 import numpy as np
 import pybullet as pb
@@ -14,6 +21,7 @@ import pybullet as pb
 from bi3d import robot
 from bi3d.geometry import matrix_to_pose, pose_to_matrix
 from bi3d.sim.config import CameraConfig
+from bi3d.sim.scene import load_static_scenery
 from bi3d.types import CameraFrame, Pose
 
 # Fixed cameras: (eye, look-at point) in world, metres; vertical field of view in degrees.
@@ -73,6 +81,86 @@ def depth_to_world_points(frame: CameraFrame) -> np.ndarray:
     return pts.reshape(-1, 3) @ t[:3, :3].T + t[:3, 3]
 
 
+RawImage = tuple[np.ndarray, np.ndarray, np.ndarray | None]  # rgba, depth buffer, seg
+
+
+def _view_projection(pose: Pose, fov_deg: float, near: float, far: float
+                     ) -> tuple[list[float], tuple[float, ...]]:
+    world_gl = pose_to_matrix(pose.position, pose.orientation_xyzw) @ _OPTICAL_TO_GL
+    view = np.linalg.inv(world_gl).T.reshape(-1).tolist()  # column-major for OpenGL
+    return view, pb.computeProjectionMatrixFOV(fov_deg, 1.0, near, far)
+
+
+def render_raw(client: int, size: int, pose: Pose, fov_deg: float, config: CameraConfig,
+               segmentation: bool) -> RawImage:
+    """One ``getCameraImage``: (H, W, 4) uint8 RGBA, (H, W) float32 depth buffer in [0, 1]
+    (1 = nothing), and the (H, W) int32 body-id mask when ``segmentation``."""
+    view, proj = _view_projection(pose, fov_deg, config.near, config.far)
+    flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
+    _, _, rgba, depth_buf, seg = pb.getCameraImage(
+        size, size, view, proj, renderer=_RENDERERS[config.renderer], flags=flags,
+        shadow=0, physicsClientId=client)
+    rgba = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)
+    depth = np.asarray(depth_buf, dtype=np.float32).reshape(size, size)
+    mask = np.asarray(seg, dtype=np.int32).reshape(size, size) if segmentation else None
+    return rgba, depth, mask
+
+
+def _static_signature(client: int, bodies: tuple[int, ...]) -> tuple:
+    """What the static bodies look like: base poses and every visual shape's data (link,
+    geometry, mesh file, scale, local frame, colour). Texture ids are left out: they
+    count textures per client, so the same floor has another id after each reset; no
+    task changes the floor's or table's texture."""
+    return tuple(
+        (pb.getBasePositionAndOrientation(b, physicsClientId=client),
+         tuple(v[1:8] for v in pb.getVisualShapeData(b, physicsClientId=client)))
+        for b in bodies)
+
+
+class StaticBackground:
+    """Pictures of the floor and the table alone, from fixed cameras, rendered once.
+
+    Why: ER_TINY_RENDERER spends per covered pixel and per triangle. The floor and table
+    cover most of every fixed view and never move, and once the arms are low-poly they
+    are most of a fixed camera's render time (docs/results/sim.md). So they are rendered
+    once per camera and image size in a private client that holds only them (loaded by
+    ``load_static_scenery``, as the scene loads them), and each observation renders the
+    scene with them hidden and keeps per pixel the nearer of the two pictures. The
+    rasteriser keeps the nearest fragment per pixel, later draws winning ties, and the
+    floor and table are drawn first, so that is its full render, pixel for pixel
+    (``tests/unit/sim/test_cameras.py`` compares them). One instance per process
+    (``shared``): the pictures depend on the camera only, not on the scene.
+    """
+
+    _shared: StaticBackground | None = None
+
+    def __init__(self) -> None:
+        self.client = pb.connect(pb.DIRECT)
+        self.body_ids = load_static_scenery(self.client)
+        self.signature = _static_signature(self.client, self.body_ids)
+        # Hiding works per link (``changeVisualShape``), so every link must be one colour.
+        colours: dict[tuple[int, int], set] = {}
+        for b in self.body_ids:
+            for v in pb.getVisualShapeData(b, physicsClientId=self.client):
+                colours.setdefault((b, v[1]), set()).add(v[7])
+        self.usable = all(len(c) == 1 for c in colours.values())
+        self._pictures: dict[tuple, RawImage] = {}
+
+    @classmethod
+    def shared(cls) -> StaticBackground:
+        if cls._shared is None:
+            cls._shared = cls()
+        return cls._shared
+
+    def picture(self, pose: Pose, size: int, fov_deg: float, config: CameraConfig) -> RawImage:
+        """Floor and table from ``pose`` (with their body-id mask), rendered on first use."""
+        key = (tuple(pose.position), tuple(pose.orientation_xyzw), size, fov_deg,
+               config.near, config.far, config.renderer)
+        if key not in self._pictures:
+            self._pictures[key] = render_raw(self.client, size, pose, fov_deg, config, True)
+        return self._pictures[key]
+
+
 class Cameras:
     """Renders the configured cameras of one scene (``scene.client`` and its arms)."""
 
@@ -99,22 +187,88 @@ class Cameras:
 
     def render(self, names: tuple[str, ...] | None = None) -> list[CameraFrame]:
         """Render ``names`` (default: the configured cameras) in that order."""
-        return [self.render_one(n)[0] for n in (names or self.config.names)]
+        return [f for f, _ in self._render(tuple(names or self.config.names), False)]
 
     def render_one(self, name: str, segmentation: bool = False
                    ) -> tuple[CameraFrame, np.ndarray | None]:
         """One camera; with ``segmentation`` also the (H, W) int body-id mask."""
+        return self._render((name,), segmentation)[0]
+
+    def _render(self, names: tuple[str, ...], segmentation: bool
+                ) -> list[tuple[CameraFrame, np.ndarray | None]]:
+        poses = {n: self.pose(n) for n in names}
+        raw: dict[str, RawImage] = {}
+        fixed = [n for n in names if n in FIXED_CAMERAS]
+        background = self._background() if fixed else None
+        if background is not None:
+            size = self.config.image_size
+            pictures = {n: background.picture(poses[n], size, self.fov(n), self.config)
+                        for n in fixed}
+            with self._static_hidden():
+                for n in fixed:
+                    raw[n] = _composite(self._raw(poses[n], n, segmentation), pictures[n],
+                                        background.body_ids, self.scene.static_body_ids)
+        for n in names:
+            if n not in raw:
+                raw[n] = self._raw(poses[n], n, segmentation)
+        return [self._frame(n, poses[n], *raw[n]) for n in names]
+
+    def _raw(self, pose: Pose, name: str, segmentation: bool) -> RawImage:
+        return render_raw(self.scene.client, self.config.image_size, pose, self.fov(name),
+                          self.config, segmentation)
+
+    def _background(self) -> StaticBackground | None:
+        """The shared background, if it applies to this scene now (else full renders).
+
+        It applies with the CPU renderer and ``static_background`` on, outside the GUI
+        (hiding bodies would flicker there), and only while the scene's floor and table
+        look exactly like the background's (same poses, meshes, colours, textures).
+        """
+        cfg = self.config
+        ids = getattr(self.scene, "static_body_ids", None)
+        if not cfg.static_background or cfg.renderer != "tiny" or ids is None \
+                or getattr(self.scene.config, "gui", False):
+            return None
+        background = StaticBackground.shared()
+        if not background.usable or \
+                _static_signature(self.scene.client, ids) != background.signature:
+            return None
+        return background
+
+    @contextlib.contextmanager
+    def _static_hidden(self) -> Iterator[None]:
+        """Make the floor and table invisible (alpha 0: the renderer skips them)."""
+        c = self.scene.client
+        links = {(b, v[1]): v[7] for b in self.scene.static_body_ids
+                 for v in pb.getVisualShapeData(b, physicsClientId=c)}
+        try:
+            for (b, link), rgba in links.items():
+                pb.changeVisualShape(b, link, rgbaColor=(*rgba[:3], 0.0), physicsClientId=c)
+            yield
+        finally:
+            for (b, link), rgba in links.items():
+                pb.changeVisualShape(b, link, rgbaColor=rgba, physicsClientId=c)
+
+    def _frame(self, name: str, pose: Pose, rgba: np.ndarray, depth_buf: np.ndarray,
+               seg: np.ndarray | None) -> tuple[CameraFrame, np.ndarray | None]:
         cfg, size = self.config, self.config.image_size
-        pose = self.pose(name)
-        world_gl = pose_to_matrix(pose.position, pose.orientation_xyzw) @ _OPTICAL_TO_GL
-        view = np.linalg.inv(world_gl).T.reshape(-1).tolist()  # column-major for OpenGL
-        proj = pb.computeProjectionMatrixFOV(self.fov(name), 1.0, cfg.near, cfg.far)
-        flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
-        _, _, rgba, depth_buf, seg = pb.getCameraImage(
-            size, size, view, proj, renderer=_RENDERERS[cfg.renderer], flags=flags,
-            shadow=0, physicsClientId=self.scene.client)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3].copy()
-        d = np.asarray(depth_buf, dtype=np.float64).reshape(size, size)
+        rgb = rgba[:, :, :3].copy()
+        d = depth_buf.astype(np.float64)
         depth = (cfg.far * cfg.near / (cfg.far - (cfg.far - cfg.near) * d)).astype(np.float32)
-        mask = (np.asarray(seg).reshape(size, size) & ((1 << 24) - 1)) if segmentation else None
+        mask = (seg & ((1 << 24) - 1)) if seg is not None else None
         return CameraFrame(name, rgb, depth, intrinsics(size, self.fov(name)), pose), mask
+
+
+def _composite(scene: RawImage, background: RawImage, background_ids: tuple[int, ...],
+               scene_ids: tuple[int, ...]) -> RawImage:
+    """Per pixel the nearer of the two pictures; ties go to the scene (drawn later)."""
+    rgba, depth, seg = scene
+    bg_rgba, bg_depth, bg_seg = background
+    near = depth <= bg_depth
+    out_seg = None
+    if seg is not None and bg_seg is not None:
+        mapped = np.full_like(bg_seg, -1)
+        for bg_id, scene_id in zip(background_ids, scene_ids, strict=True):
+            mapped[bg_seg == bg_id] = scene_id
+        out_seg = np.where(near, seg, mapped)
+    return np.where(near[..., None], rgba, bg_rgba), np.where(near, depth, bg_depth), out_seg

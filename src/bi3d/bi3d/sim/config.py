@@ -24,7 +24,10 @@ class CameraConfig:
     ``names``: the default five views (``CAMERA_NAMES``), in any order, plus optional
     ones from ``OPTIONAL_CAMERAS``: ``names=CAMERA_NAMES + ("overhead",)`` gives PerAct2's
     six. ``renderer``: "tiny" (ER_TINY_RENDERER, CPU, default) or "opengl"
-    (ER_BULLET_HARDWARE_OPENGL, needs a GUI or the EGL plugin).
+    (ER_BULLET_HARDWARE_OPENGL, needs a GUI or the EGL plugin). ``static_background``:
+    fixed cameras draw the scene over a cached picture of the floor and table instead of
+    rasterising them every time (``bi3d.sim.cameras.StaticBackground``; same pixels, a
+    fraction of the time); False renders everything every time (for comparisons).
     """
 
     image_size: int = 256
@@ -32,6 +35,7 @@ class CameraConfig:
     renderer: str = "tiny"
     near: float = 0.01
     far: float = 5.0
+    static_background: bool = True
 
     def __post_init__(self) -> None:
         if self.image_size not in (64, 128, 256, 512):
