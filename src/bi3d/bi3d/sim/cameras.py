@@ -5,9 +5,9 @@ shared workspace (the overhead one straight down, image up = +x, right = the rig
 wrist cameras ride on each hand (``robot.URDF_HAND_LINK``) looking along
 the approach axis. Depth is metric distance along the optical axis.
 
-Fixed cameras composite each observation over a cached picture of the floor and table
-(``StaticBackground``): the same pixels as a full render, without re-rasterising the two
-bodies that cover most of every fixed view and never move.
+Every view is the scene without its floor and table composited with a picture of those
+two alone (``StaticBackground``): cached for the fixed cameras, drawn table-first for the
+wrist cameras. The same pixels as a full render, in a fraction of the time.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import pybullet as pb
 from bi3d import robot
 from bi3d.geometry import matrix_to_pose, pose_to_matrix
 from bi3d.sim.config import CameraConfig
-from bi3d.sim.scene import load_static_scenery
+from bi3d.sim.scene import load_floor, load_table
 from bi3d.types import CameraFrame, Pose
 
 # Fixed cameras: (eye, look-at point) in world, metres; vertical field of view in degrees.
@@ -118,25 +118,35 @@ def _static_signature(client: int, bodies: tuple[int, ...]) -> tuple:
 
 
 class StaticBackground:
-    """Pictures of the floor and the table alone, from fixed cameras, rendered once.
+    """Pictures of the floor and the table alone, rendered in a private client.
 
-    Why: ER_TINY_RENDERER spends per covered pixel and per triangle. The floor and table
-    cover most of every fixed view and never move, and once the arms are low-poly they
-    are most of a fixed camera's render time (docs/results/sim.md). So they are rendered
-    once per camera and image size in a private client that holds only them (loaded by
-    ``load_static_scenery``, as the scene loads them), and each observation renders the
-    scene with them hidden and keeps per pixel the nearer of the two pictures. The
-    rasteriser keeps the nearest fragment per pixel, later draws winning ties, and the
-    floor and table are drawn first, so that is its full render, pixel for pixel
-    (``tests/unit/sim/test_cameras.py`` compares them). One instance per process
-    (``shared``): the pictures depend on the camera only, not on the scene.
+    Why: ER_TINY_RENDERER spends per triangle and per shaded pixel. The floor and table
+    cover most of every view; once the arms are low-poly they were two thirds of a 256²
+    observation (docs/results/sim.md). So each view renders the scene with them hidden
+    and keeps per pixel the nearer of that and this client's picture of the two
+    (``_composite``). The rasteriser keeps the nearest fragment per pixel, and the floor
+    and table never tie with each other where a camera above the floor can see (the legs
+    stand on the floor, their bottoms inside the legs), so the composite is the full
+    render: over every keypose of every task's expert demo (558 views of six cameras at
+    128²) not one pixel of RGB or depth differed (``tests/unit/sim/test_meshes.py``
+    compares a sample, segmentation masks too). Two savings:
+
+    - fixed cameras never move: their pictures are rendered once per camera and image
+      size and reused (``cache=True``);
+    - wrist cameras move with the hands: their pictures are rendered per observation,
+      but this client loads the table before the floor, so the floor under the table
+      fails the depth test before it is shaded (28 -> 19 ms per 256² view, CPU time).
+
+    One instance per process (``shared``): the pictures depend on the camera only.
     """
 
     _shared: StaticBackground | None = None
 
     def __init__(self) -> None:
         self.client = pb.connect(pb.DIRECT)
-        self.body_ids = load_static_scenery(self.client)
+        table = load_table(self.client)  # first: drawn first (see the class docstring)
+        plane = load_floor(self.client)
+        self.body_ids = (plane, table)  # the order of ``BimanualScene.static_body_ids``
         self.signature = _static_signature(self.client, self.body_ids)
         # Hiding works per link (``changeVisualShape``), so every link must be one colour.
         colours: dict[tuple[int, int], set] = {}
@@ -152,8 +162,12 @@ class StaticBackground:
             cls._shared = cls()
         return cls._shared
 
-    def picture(self, pose: Pose, size: int, fov_deg: float, config: CameraConfig) -> RawImage:
-        """Floor and table from ``pose`` (with their body-id mask), rendered on first use."""
+    def picture(self, pose: Pose, size: int, fov_deg: float, config: CameraConfig,
+                cache: bool) -> RawImage:
+        """Floor and table from ``pose``, with their body-id mask; ``cache``: keep it for
+        the next call with the same camera (fixed cameras)."""
+        if not cache:
+            return render_raw(self.client, size, pose, fov_deg, config, True)
         key = (tuple(pose.position), tuple(pose.orientation_xyzw), size, fov_deg,
                config.near, config.far, config.renderer)
         if key not in self._pictures:
@@ -197,20 +211,17 @@ class Cameras:
     def _render(self, names: tuple[str, ...], segmentation: bool
                 ) -> list[tuple[CameraFrame, np.ndarray | None]]:
         poses = {n: self.pose(n) for n in names}
-        raw: dict[str, RawImage] = {}
-        fixed = [n for n in names if n in FIXED_CAMERAS]
-        background = self._background() if fixed else None
-        if background is not None:
+        background = self._background()
+        if background is None:
+            raw = {n: self._raw(poses[n], n, segmentation) for n in names}
+        else:
             size = self.config.image_size
-            pictures = {n: background.picture(poses[n], size, self.fov(n), self.config)
-                        for n in fixed}
+            pictures = {n: background.picture(poses[n], size, self.fov(n), self.config,
+                                              cache=n in FIXED_CAMERAS) for n in names}
             with self._static_hidden():
-                for n in fixed:
-                    raw[n] = _composite(self._raw(poses[n], n, segmentation), pictures[n],
-                                        background.body_ids, self.scene.static_body_ids)
-        for n in names:
-            if n not in raw:
-                raw[n] = self._raw(poses[n], n, segmentation)
+                scene = {n: self._raw(poses[n], n, segmentation) for n in names}
+            raw = {n: _composite(scene[n], pictures[n], background.body_ids,
+                                 self.scene.static_body_ids) for n in names}
         return [self._frame(n, poses[n], *raw[n]) for n in names]
 
     def _raw(self, pose: Pose, name: str, segmentation: bool) -> RawImage:
@@ -261,10 +272,17 @@ class Cameras:
 
 def _composite(scene: RawImage, background: RawImage, background_ids: tuple[int, ...],
                scene_ids: tuple[int, ...]) -> RawImage:
-    """Per pixel the nearer of the two pictures; ties go to the scene (drawn later)."""
+    """Per pixel the nearer of the two pictures; equal depths go to the floor and table.
+
+    The renderer compares unrounded depths, and its returned buffer rounds them, so
+    "equal" here mostly means the scene's surface lies a hair behind the table's: bodies
+    resting on the table sink into it by the contact margin, and the full render hides
+    those slivers (giving such pixels to the scene instead made 1 of 558 views differ from
+    the full render by a pixel; this way none did, ``tests/unit/sim/test_meshes.py``).
+    """
     rgba, depth, seg = scene
     bg_rgba, bg_depth, bg_seg = background
-    near = depth <= bg_depth
+    near = depth < bg_depth
     out_seg = None
     if seg is not None and bg_seg is not None:
         mapped = np.full_like(bg_seg, -1)

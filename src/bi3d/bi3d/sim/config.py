@@ -25,9 +25,9 @@ class CameraConfig:
     ones from ``OPTIONAL_CAMERAS``: ``names=CAMERA_NAMES + ("overhead",)`` gives PerAct2's
     six. ``renderer``: "tiny" (ER_TINY_RENDERER, CPU, default) or "opengl"
     (ER_BULLET_HARDWARE_OPENGL, needs a GUI or the EGL plugin). ``static_background``:
-    fixed cameras draw the scene over a cached picture of the floor and table instead of
-    rasterising them every time (``bi3d.sim.cameras.StaticBackground``; same pixels, a
-    fraction of the time); False renders everything every time (for comparisons).
+    the floor and table are drawn apart from the scene and composited with it, cached for
+    the fixed cameras (``bi3d.sim.cameras.StaticBackground``; the same pixels in a
+    fraction of the time); False renders everything in one pass (for comparisons).
     """
 
     image_size: int = 256

@@ -43,14 +43,17 @@ PANDA_DIR = Path(pybullet_data.getDataPath()) / "franka_panda"
 PANDA_URDF = PANDA_DIR / "panda.urdf"
 # Bump when the output of ``decimate_obj`` or ``write_urdf`` changes for the same inputs:
 # it is part of the cache key.
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 # Segments never go below this many faces, and smaller ones keep their geometry: a small
 # part decimated to a handful of triangles loses its shape.
 MIN_SEGMENT_FACES = 64
-# Meshes copied at full detail: the fingers fill the wrist cameras' views (decimated to a
-# tenth, the wrist views' finger silhouettes lost ~40% of their pixels) and are 624 faces
-# each, a few percent of an arm.
-FULL_DETAIL = ("finger.obj",)
+# Per-file floors on the fraction of faces kept, for the parts the policy looks at most.
+# The fingers fill the wrist cameras' views (decimated to a tenth, the wrist views' finger
+# silhouettes lost ~40% of their pixels) and are 624 faces each: copied as they are. The
+# hand's grey band sits a fraction of a millimetre inside its white shell; at a tenth the
+# shell covered most of it (the front view's hand lost ~280 of its ~300 grey pixels at
+# 256², a quarter keeps all but a few).
+MIN_FILE_FRACTION = {"finger.obj": 1.0, "hand.obj": 0.25}
 # Corners whose faces differ by more than this share no normal (a visible CAD edge).
 CREASE_ANGLE_DEG = 40.0
 _MESH_RE = re.compile(r'filename="package://meshes/(visual|collision)/([^"]+)"')
@@ -273,7 +276,7 @@ def cache_key(face_fraction: float, urdf: Path = PANDA_URDF) -> str:
     """Hash of every input of the generator: files, fraction, versions."""
     h = hashlib.sha256()
     h.update(f"gen={GENERATOR_VERSION};fraction={face_fraction!r};min={MIN_SEGMENT_FACES};"
-             f"crease={CREASE_ANGLE_DEG};full={FULL_DETAIL};fast_simplification="
+             f"crease={CREASE_ANGLE_DEG};floors={sorted(MIN_FILE_FRACTION.items())};fast_simplification="
              f"{version('fast_simplification')}".encode())
     visual = urdf.parent / "meshes" / "visual"
     for path in [urdf, *sorted(visual.iterdir())]:
@@ -300,8 +303,9 @@ def _generate(folder: Path, face_fraction: float, urdf: Path) -> None:
     out.mkdir(parents=True)
     report = []
     for path in sorted(visual.iterdir()):
-        if path.suffix == ".obj" and path.name not in FULL_DETAIL:
-            before, after = decimate_obj(path, out / path.name, face_fraction)
+        fraction = max(face_fraction, MIN_FILE_FRACTION.get(path.name, 0.0))
+        if path.suffix == ".obj" and fraction < 1.0:
+            before, after = decimate_obj(path, out / path.name, fraction)
             report.append(f"{path.name} {before} {after}")
         else:  # full-detail meshes, the .mtl files and the colour texture they name
             shutil.copy2(path, out / path.name)

@@ -33,19 +33,23 @@ _FINGER_SIDES = (1.0, -1.0)
 _SQUEEZE_COS = 0.5
 
 
-def load_static_scenery(client: int) -> tuple[int, int]:
-    """Load the floor and the table into ``client``; returns (plane id, table id).
+def load_floor(client: int) -> int:
+    """Load the floor (pybullet_data's plane) into ``client``; returns its body id."""
+    pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+    return pb.loadURDF("plane.urdf", physicsClientId=client)
 
-    The one place that says where they are: the scene loads them first, and the cameras'
-    background renderer (``bi3d.sim.cameras``) loads the same two bodies into a client of
-    its own, so its cached pictures of them are the scene's.
+
+def load_table(client: int) -> int:
+    """Load the table at ``robot.TABLE_POSITION`` into ``client``; returns its body id.
+
+    With ``load_floor`` the one place that says where the static scenery is: the scene
+    loads both, and the cameras' background renderer (``bi3d.sim.cameras``) loads the
+    same two bodies into a client of its own, so its pictures of them are the scene's.
     """
     pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
-    plane = pb.loadURDF("plane.urdf", physicsClientId=client)
-    table = pb.loadURDF(
+    return pb.loadURDF(
         "table/table.urdf", robot.TABLE_POSITION, pb.getQuaternionFromEuler((0, 0, np.pi / 2)),
         useFixedBase=True, physicsClientId=client)
-    return plane, table
 
 
 class BimanualScene:
@@ -78,7 +82,8 @@ class BimanualScene:
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setTimeStep(self.config.time_step, physicsClientId=c)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
-        self.plane_id, self.table_id = load_static_scenery(c)
+        self.plane_id = load_floor(c)
+        self.table_id = load_table(c)
         flags = pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
         urdf = panda_urdf(self.config.arm_visual_face_fraction)
         ids = []
