@@ -234,3 +234,33 @@ def test_static_background_steps_aside_when_the_table_changes():
         assert centre[0] > 2 * centre[1], centre
     finally:
         scene.close()
+
+
+@pytest.mark.slow
+def test_static_background_matches_the_full_render_over_every_task():
+    """Every keypose of one expert demo per task, six cameras at 128²: the composite's RGB
+    and depth equal the one-pass render's, pixel for pixel (~45 s on 2 cores)."""
+    from bi3d.sim.env import BimanualSim
+    from bi3d.sim.tasks import TASKS
+
+    names = (*CAMERA_NAMES, "overhead")
+
+    def views(cached: bool, task: str) -> list:
+        sim = BimanualSim(SceneConfig(cameras=CameraConfig(
+            image_size=128, names=names, static_background=cached)))
+        frames: list = []
+        try:
+            sim.expert_demo(task, 3 % sim.num_variations(task), 3,
+                            lambda k, kp: frames.extend(sim.cameras.render()))
+        finally:
+            sim.close()
+        return frames
+
+    compared = 0
+    for task in sorted(TASKS):
+        for f0, f1 in zip(views(False, task), views(True, task), strict=True):
+            np.testing.assert_array_equal(f0.rgb, f1.rgb, err_msg=f"{task} {f0.name}")
+            np.testing.assert_array_equal(f0.depth, f1.depth, err_msg=f"{task} {f0.name}")
+            compared += 1
+    print(f"{compared} views identical")
+    assert compared > 300

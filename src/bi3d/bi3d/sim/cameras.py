@@ -128,8 +128,8 @@ class StaticBackground:
     and table never tie with each other where a camera above the floor can see (the legs
     stand on the floor, their bottoms inside the legs), so the composite is the full
     render: over every keypose of every task's expert demo (558 views of six cameras at
-    128²) not one pixel of RGB or depth differed (``tests/unit/sim/test_meshes.py``
-    compares a sample, segmentation masks too). Two savings:
+    128²) not one pixel of RGB or depth differs (``tests/unit/sim/test_meshes.py``, the
+    slow test; the fast ones compare segmentation masks too). Two savings:
 
     - fixed cameras never move: their pictures are rendered once per camera and image
       size and reused (``cache=True``);
@@ -278,7 +278,7 @@ def _composite(scene: RawImage, background: RawImage, background_ids: tuple[int,
     "equal" here mostly means the scene's surface lies a hair behind the table's: bodies
     resting on the table sink into it by the contact margin, and the full render hides
     those slivers (giving such pixels to the scene instead made 1 of 558 views differ from
-    the full render by a pixel; this way none did, ``tests/unit/sim/test_meshes.py``).
+    the full render by a pixel; this way none does, ``tests/unit/sim/test_meshes.py``).
     """
     rgba, depth, seg = scene
     bg_rgba, bg_depth, bg_seg = background
