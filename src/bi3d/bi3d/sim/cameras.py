@@ -121,8 +121,9 @@ class StaticBackground:
     """Pictures of the floor and the table alone, rendered in a private client.
 
     Why: ER_TINY_RENDERER spends per triangle and per shaded pixel. The floor and table
-    cover most of every view; once the arms are low-poly they were two thirds of a 256²
-    observation (docs/results/sim.md). So each view renders the scene with them hidden
+    cover most of every view; once the arms were low-poly they were most of a 256²
+    observation (docs/results/sim.md: 175 ms CPU with them in every pass, 93 ms with this
+    class). So each view renders the scene with them hidden
     and keeps per pixel the nearer of that and this client's picture of the two
     (``_composite``). The rasteriser keeps the nearest fragment per pixel, and the floor
     and table never tie with each other where a camera above the floor can see (the legs
