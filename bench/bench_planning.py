@@ -8,8 +8,10 @@
 Queries: pre-grasps above objects, hand-overs (hands facing each other), crossed arms (each
 hand on the other's side, one high one low), reaching over a wall. Reported: solve rate and
 median / p95 of IK + solve + simplify + parameterise for BimanualPlanner.plan (14-D
-RRTConnect) and plan_decoupled, the baseline of decoupled_baseline.py (each arm alone in
-7-D, then the pair checked together).
+RRTConnect), plan_decoupled, the baseline of decoupled_baseline.py (each arm alone in
+7-D, then the pair checked together), and plan_prioritised (prioritized_baseline.py: one
+arm, then the other around it). The benchmark suite's own queries, unfiltered, are in
+bench_planning_suite.py.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from decoupled_baseline import DecoupledBaseline  # beside this file (on sys.path as a script)
+from prioritized_baseline import PrioritizedBaseline
 
 from bi3d import robot
 from bi3d.geometry import matrix_to_quaternion, quaternion_angle
@@ -228,10 +231,12 @@ def run(seed: int = 0, per_kind: int | None = None) -> None:
     queries = _load(per_kind)
     planner = BimanualPlanner(PlannerConfig(seed=seed))
     baseline = DecoupledBaseline(planner)
+    prioritized = PrioritizedBaseline(planner)
     planners = {"plan": planner.plan,
-                "plan_decoupled": partial(planner.plan_with, baseline.motion)}
-    stats: dict[str, dict] = {"plan": {}, "plan_decoupled": {}}
-    bad_points: dict[str, list[str]] = {"plan": [], "plan_decoupled": []}
+                "plan_decoupled": partial(planner.plan_with, baseline.motion),
+                "plan_prioritised": partial(planner.plan_with, prioritized.motion)}
+    stats: dict[str, dict] = {name: {} for name in planners}
+    bad_points: dict[str, list[str]] = {name: [] for name in planners}
     warm = queries[0]
     planner.plan(np.array(warm["start"]), OPEN, _keypose(*_poses(warm)), _objects(warm))
     for q in queries:
@@ -284,6 +289,10 @@ def run(seed: int = 0, per_kind: int | None = None) -> None:
             print(f"    failures: {failures}")
     n = len(queries)
     rate = {k: sum(v[1] for v in rows.values()) / n for k, rows in stats.items()}
+    print(
+        f"plan/prioritised: solve rate {rate['plan']:.2f}/{rate['plan_prioritised']:.2f}; "
+        f"median time {medians['plan'] / medians['plan_prioritised']:.2f}x"
+    )
     print(
         f"ratio plan/decoupled: solve rate {rate['plan']:.2f}/{rate['plan_decoupled']:.2f}; "
         f"median time {medians['plan'] / medians['plan_decoupled']:.2f}x"

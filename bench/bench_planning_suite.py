@@ -167,7 +167,8 @@ def run(queries: list[dict], seed: int = 0) -> None:
           f"{len({q['id'].rsplit('_k', 1)[0] for q in queries})} evaluation episodes); "
           f"feasible (certified): {len(feasible) if certified else 'not certified'}")
     print(f"PlannerConfig(seed={seed}) defaults: {planner.config}")
-    print("planner       solved/feasible  all  wall: median     p95   (ms)  trajectory median s")
+    print("planner       solved/feasible  all  wall: median     p95   (ms)  trajectory median"
+          " / total s")
     medians = {}
     for name, rs in rows.items():
         walls = np.array([w for _, _, w, _, _ in rs]) * 1000
@@ -177,7 +178,8 @@ def run(queries: list[dict], seed: int = 0) -> None:
         medians[name] = float(np.median(walls))
         print(f"{name:12s} {ok_feasible:6d}/{len(feasible):<6d} {solved:6d} "
               f"{np.median(walls):12.1f} {np.percentile(walls, 95):8.1f}"
-              f"          {np.median(durations) if durations else float('nan'):.2f}")
+              f"          {np.median(durations) if durations else float('nan'):.2f}"
+              f" / {sum(durations):.1f}")
         missed = [(q["id"], st) for q, ok, _, st, _ in rs if q.get("feasible") and not ok]
         if missed:
             print(f"    feasible but unsolved: {missed}")
