@@ -9,7 +9,11 @@ without a deserialise/serialise cycle.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import contextlib
+import fcntl
+import os
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
@@ -50,27 +54,95 @@ def bi3d_typestore() -> Typestore:
     return store
 
 
+# While a bag is written, its custom data also lives in this file beside the MCAP, so a
+# bag whose writer died (no metadata.yaml) keeps its task, seed, episode id ... for
+# ``bi3d_bag_reindex``. Removed once ``close()`` has written metadata.yaml.
+UNFINISHED_CUSTOM_DATA = "custom_data.unfinished.yaml"
+
+
 class BagWriter:
     """Writes serialised messages into one MCAP bag directory.
 
     Connections are added on first use of a topic. ``close()`` finalises the bag (MCAP
-    summary + metadata.yaml); until then the bag is not readable, so callers close it
-    in ``finally`` and on signals.
+    summary + metadata.yaml); until then rosbags cannot read it, so callers close it in
+    ``finally`` and on signals, and ``bi3d_bag_reindex`` (``bi3d.data.reindex``) completes
+    a bag whose writer died (kill -9, OOM, power loss).
+
+    Crash safety (``flush_period``): rosbags 0.11.9's MCAP writer keeps the current chunk
+    in memory until it exceeds 1 MiB and has no option for a smaller chunk or a flush, so a
+    killed recorder of small messages (statuses, keyposes) would lose everything since its
+    start. With ``flush_period`` set, the writer closes its pending chunk, flushes and
+    fsyncs the file once its oldest unwritten message is ``flush_period`` s old (checked on
+    every write and by ``flush_if_due()``, which a recorder calls from a timer for idle
+    topics). A closed chunk is a complete MCAP record with its message indexes, so
+    everything up to the last flush can be recovered record by record. Why not our own
+    MCAP writer: closing rosbags' chunk early gives the same file layout rosbags reads,
+    at ~100 bytes of index per chunk, instead of a second writer to keep in step. This
+    uses rosbags' ``McapWriter.close_chunk`` and ``bio``; the pinned version has them and
+    ``__init__`` refuses a rosbags without them. ``flush_period=None`` (the default, for
+    batch writers such as demo generation) keeps rosbags' 1 MiB chunks.
+
+    The MCAP file is locked (``flock``) while open, so ``bi3d_bag_reindex`` never rewrites
+    a bag that a live writer is still appending to; the kernel drops the lock when the
+    writer's process dies, however it dies.
     """
 
-    def __init__(self, path: Path | str, metadata: dict[str, str] | None = None) -> None:
+    def __init__(self, path: Path | str, metadata: dict[str, str] | None = None,
+                 flush_period: float | None = None, fsync: bool = True,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        """flush_period: at most this many seconds of messages wait in memory (None:
+        rosbags' 1 MiB chunks). fsync: also push flushed data to the disk (power loss),
+        not only to the kernel (process death). clock: monotonic seconds (tests pass
+        their own)."""
+        if flush_period is not None and flush_period < 0:
+            raise ValueError(f"flush_period must be >= 0 or None, got {flush_period}")
         self.path = Path(path)
         self.typestore = bi3d_typestore()
+        self.flush_period = flush_period
+        self.fsync = fsync
+        self._clock = clock
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
+        self._storage = self._writer.storage
+        if flush_period is not None and not all(
+                hasattr(self._storage, a) for a in ("close_chunk", "chunk", "bio")):
+            self._writer.abort()
+            raise RuntimeError("this rosbags' MCAP writer has no close_chunk/chunk/bio: "
+                               "flushing needs rosbags==0.11.9 (requirements.txt)")
+        self._lock_file()
+        self._custom: dict[str, str] = {}
         for key, value in (metadata or {}).items():
+            self._custom[key] = str(value)
             self._writer.set_custom_data(key, str(value))
+        self._save_custom_data()
         self._connections: dict[str, Any] = {}
         self.message_count = 0
+        self.flushes = 0
+        self._unflushed_since: float | None = None  # clock() of the oldest unflushed write
         self._closed = False
 
+    @property
+    def mcap_path(self) -> Path:
+        return Path(self._storage.path)
+
+    def _lock_file(self) -> None:
+        # Without a lock (another storage, a file system without flock) reindexing a live
+        # bag is the user's responsibility, as with rosbag2.
+        with contextlib.suppress(AttributeError, OSError):
+            fcntl.flock(self._storage.bio.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+    def _save_custom_data(self) -> None:
+        tmp = self.path / (UNFINISHED_CUSTOM_DATA + ".tmp")
+        tmp.write_text(yaml.safe_dump(self._custom, sort_keys=True))
+        os.replace(tmp, self.path / UNFINISHED_CUSTOM_DATA)
+
     def set_metadata(self, key: str, value: str) -> None:
-        self._writer.set_custom_data(key, str(value))
+        value = str(value)
+        self._writer.set_custom_data(key, value)
+        if self._custom.get(key) != value:
+            self._custom[key] = value
+            if not self._closed:
+                self._save_custom_data()
 
     def write_raw(self, topic: str, type_name: str, timestamp_ns: int, cdr: bytes) -> None:
         """Append one CDR-serialised message of ``type_name`` (``pkg/msg/Name``)."""
@@ -80,16 +152,42 @@ class BagWriter:
             self._connections[topic] = conn
         self._writer.write(conn, timestamp_ns, cdr)
         self.message_count += 1
+        if self._unflushed_since is None:
+            self._unflushed_since = self._clock()
+        self.flush_if_due()
 
     def write(self, topic: str, type_name: str, timestamp_ns: int, message: Any) -> None:
         """Append a rosbags message object (serialised here)."""
         self.write_raw(topic, type_name, timestamp_ns,
                        self.typestore.serialize_cdr(message, type_name))
 
+    def flush_if_due(self) -> bool:
+        """Flush when the oldest unflushed message is ``flush_period`` s old; True if it did."""
+        if (self.flush_period is None or self._closed or self._unflushed_since is None
+                or self._clock() - self._unflushed_since < self.flush_period):
+            return False
+        self.flush()
+        return True
+
+    def flush(self) -> None:
+        """Write the pending chunk (a complete MCAP chunk + message indexes) and push it
+        to the kernel (and the disk with ``fsync``): what a crash after this keeps."""
+        if self._closed:
+            return
+        storage = self._storage
+        if storage.chunk.msgs:  # a chunk holding messages (schemas alone wait for theirs)
+            storage.close_chunk()
+        storage.bio.flush()
+        if self.fsync:
+            os.fsync(storage.bio.fileno())
+        self._unflushed_since = None
+        self.flushes += 1
+
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self._writer.close()
+            self._writer.close()  # writes metadata.yaml (with the custom data) last
+            (self.path / UNFINISHED_CUSTOM_DATA).unlink(missing_ok=True)
 
     def __enter__(self) -> BagWriter:
         return self
