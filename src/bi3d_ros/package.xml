@@ -17,6 +17,7 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>shape_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -36,3 +36,35 @@ def test_messages_go_to_the_bag_of_their_episode(tmp_path):
     meta = bag_metadata(tmp_path / "ep-1")
     assert meta == {"checkpoint": "c.pt", "episode_id": "ep-1", "task": "lift_tray",
                     "seed": "1", "result": "SUCCESS"}
+
+
+def test_waiting_messages_are_capped_in_total_bytes_oldest_dropped_first(tmp_path):
+    """A flood of tagged messages whose episodes are never announced stays under the byte
+    cap (not a per-episode count); the oldest go first, every drop is told, and an episode
+    announced after losing some says so in its bag."""
+    from bi3d_ros.episode_bags import PENDING_OVERHEAD
+
+    kp = "bi3d_msgs/msg/BimanualKeypose"
+    cdrs = [_cdr(i) for i in range(12)]
+    size = len(cdrs[0]) + PENDING_OVERHEAD
+    assert all(len(c) + PENDING_OVERHEAD == size for c in cdrs)
+    drops: list[tuple[str, int, int]] = []
+    bags = EpisodeBags(tmp_path, pending_bytes_limit=4 * size,
+                       on_drop=lambda *d: drops.append(d))
+    for i, cdr in enumerate(cdrs[:10]):  # ten episodes' worth, in arrival order
+        assert bags.write("/bi3d/keypose", kp, i, cdr, episode_id=f"ep-{i % 5}") is None
+        assert bags.pending_bytes <= 4 * size
+    # Kept: the four newest (6..9); dropped: 0..5, oldest first, each reported.
+    assert [d[0] for d in drops] == ["ep-0", "ep-1", "ep-2", "ep-3", "ep-4", "ep-0"]
+    assert all(d[1:] == (1, len(cdrs[0])) for d in drops)
+    assert bags.pending_dropped == {"ep-0": 2, "ep-1": 1, "ep-2": 1, "ep-3": 1, "ep-4": 1}
+    bags.on_episode("ep-1", {"task": "lift_tray"})  # 6 waited for it: written now
+    assert bags.pending_bytes == 3 * size
+    huge = bytes(4 * size)  # larger than the whole cap: dropped itself, nothing else
+    bags.write("/bi3d/keypose", kp, 99, huge, episode_id="ep-9")
+    assert drops[-1] == ("ep-9", 1, len(huge)) and bags.pending_bytes == 3 * size
+    paths = bags.close()
+    assert [p.name for p in paths] == ["ep-1"]
+    assert bag_topics(tmp_path / "ep-1") == {"/bi3d/keypose": (kp, 1)}
+    assert bag_metadata(tmp_path / "ep-1")["pending_dropped"] == "1"
+    assert bags.pending_dropped_total == 7 and bags.dropped == 7 + 3

@@ -8,6 +8,8 @@ other, and no one learns *why* something failed by parsing text: the text is for
 - ``PlanStatusCode``: PlanStatus error codes (planner)
 - ``PolicyState`` / ``PolicyErrorCode``: PolicyStatus ``STATE_*`` / error codes (policy)
 - ``EvaluatorErrorCode``: what the evaluator itself detects (it publishes no status)
+- ``RecorderEvent``: what the recorder's ``recorder_status`` reports
+- ``RecordingCode``: whether the evaluator saw an episode recorded whole
 
 A ``Failure`` is one failed episode's cause as a value: the ``Stage`` that failed, the code
 as that stage's enum, and the human text.
@@ -90,6 +92,28 @@ class EvaluatorErrorCode(IntEnum):
     RESET_TIMEOUT = 2  # reset_episode did not answer
     EPISODE_TIMEOUT = 3  # the episode did not end within the evaluator's timeout
     UNKNOWN = 99
+
+
+class RecorderEvent(IntEnum):
+    """What a ``recorder_status`` (diagnostic_msgs/DiagnosticStatus) reports; the value is
+    in its ``event`` key. Not a bi3d_msgs constant set: the recorder's status is a standard
+    diagnostic message so that any ROS tool shows it."""
+
+    STATUS_RECORDED = 0  # an episode_status was written into its episode's bag
+    PENDING_DROPPED = 1  # messages waiting for their episode's status hit the byte cap
+    BAG_RECOVERED = 2  # an unfinished bag left in output_dir was reindexed at start
+    RECOVERY_FAILED = 3  # ... and could not be (the text says why; the bag is untouched)
+    UNKNOWN = 99
+
+
+class RecordingCode(IntEnum):
+    """The evaluator's verdict on one episode's recording (``--require-recorder``)."""
+
+    RECORDED = 0
+    NOT_RECORDED = 1  # no recorder reported writing any status of the episode
+    INCOMPLETE = 2  # the recorder did not report writing the episode's first or last status
+    SPLIT = 3  # more than one recorder process wrote it (a restart): the bag is in pieces
+    MESSAGES_DROPPED = 4  # the recorder dropped some of its messages at its byte cap
 
 
 class Stage(StrEnum):

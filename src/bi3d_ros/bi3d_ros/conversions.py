@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Quaternion
 from geometry_msgs.msg import Pose as PoseMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -19,6 +20,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from bi3d import types
+from bi3d.codes import RecorderEvent, to_code
 from bi3d.data.decode import (  # noqa: F401  (re-exported: the nodes' decoders)
     MessageError,
     camera_from_msg,
@@ -34,6 +36,7 @@ from bi3d.data.decode import (  # noqa: F401  (re-exported: the nodes' decoders)
     time_from_msg,
     trajectory_from_msg,
 )
+from bi3d.eval.recording import RecorderReport
 from bi3d_msgs.msg import (
     BimanualKeypose,
     CameraView,
@@ -235,3 +238,37 @@ def episode_status_to_msg(episode_id: str, task: str, variation: int, seed: int,
         success=int(state) == EpisodeStatus.STATE_SUCCESS, error_code=int(error_code),
         error_msg=error_msg, render_time=float(render_time), execute_time=float(execute_time),
     )
+
+
+# --- recorder status (diagnostic_msgs/DiagnosticStatus) ---------------------------------
+
+RECORDER_STATUS_NAME = "bi3d_recorder"
+# RecorderReport fields carried as DiagnosticStatus key/values (strings), besides the event.
+_REPORT_INTS = ("step", "state", "error_code", "messages", "pending_dropped")
+_REPORT_STRS = ("episode_id", "bag")
+_WARN_EVENTS = (RecorderEvent.PENDING_DROPPED, RecorderEvent.RECOVERY_FAILED)
+
+
+def recorder_status_to_msg(report: RecorderReport) -> DiagnosticStatus:
+    """A RecorderReport as a standard diagnostic status: the session in ``hardware_id``,
+    the event's value and the fields as key/values, WARN for events that lose data."""
+    values = [KeyValue(key="event", value=str(int(report.event)))]
+    values += [KeyValue(key=k, value=str(getattr(report, k))) for k in _REPORT_STRS + _REPORT_INTS]
+    level = DiagnosticStatus.WARN if report.event in _WARN_EVENTS else DiagnosticStatus.OK
+    return DiagnosticStatus(level=level, name=RECORDER_STATUS_NAME, message=report.text,
+                            hardware_id=report.session, values=values)
+
+
+def recorder_report_from_msg(msg: DiagnosticStatus) -> RecorderReport | None:
+    """The RecorderReport in a diagnostic status; None if it is not the recorder's or its
+    values do not parse (a status from another tool on the same topic)."""
+    if msg.name != RECORDER_STATUS_NAME:
+        return None
+    values = {kv.key: kv.value for kv in msg.values}
+    try:
+        ints = {k: int(values.get(k, "0")) for k in ("event", *_REPORT_INTS)}
+    except ValueError:
+        return None
+    event = to_code(RecorderEvent, ints.pop("event"))
+    return RecorderReport(event, msg.hardware_id, msg.message,
+                          **{k: values.get(k, "") for k in _REPORT_STRS}, **ints)

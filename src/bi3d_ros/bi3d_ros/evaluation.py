@@ -4,7 +4,9 @@
 ``reset_episode`` service and follows ``episode_status``, ``policy_status`` and
 ``plan_status`` until each episode ends, adding up the time every stage reports. An
 episode the sim ends with UPSTREAM_FAILURE is attributed to the policy or planner status
-that failed the same (episode_id, step), with that stage's code.
+that failed the same (episode_id, step), with that stage's code. ``recording_of`` tells
+from the recorder's own reports (``recorder_status``) whether an episode was recorded
+whole (``bi3d.eval.recording``).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import threading
 import time
 from collections import defaultdict
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
 from bi3d.codes import (
@@ -24,17 +27,23 @@ from bi3d.codes import (
     PlanStatusCode,
     PolicyErrorCode,
     PolicyState,
+    RecordingCode,
     Stage,
     to_code,
 )
 from bi3d.eval.closed_loop import EpisodeResult, StageTimes
+from bi3d.eval.recording import RecorderReport, StatusKey, recording_verdict
 from bi3d_msgs.msg import EpisodeStatus, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import qos, topics
+from bi3d_ros.conversions import recorder_report_from_msg
 
 # How long to wait for the failing stage's status once the sim reports UPSTREAM_FAILURE:
 # the sim reacted to that status, but topics from different publishers are not ordered.
 UPSTREAM_STATUS_WAIT = 2.0  # s
+# How long to wait, once an episode ended, for the recorder to report writing its last
+# status: the report crosses DDS after the status itself reached the recorder.
+RECORDER_REPORT_WAIT = 5.0  # s
 
 
 class StackClient(Node):
@@ -51,6 +60,10 @@ class StackClient(Node):
         # in arrival order: what an UPSTREAM_FAILURE from the sim is attributed to.
         self._upstream: dict[tuple[str, int], list[Failure]] = defaultdict(list)
         self._policy_state: PolicyStatus | None = None
+        # What the recorder reported writing, by episode id.
+        self._recorder_reports: dict[str, list[RecorderReport]] = defaultdict(list)
+        # The episode id of the latest run_episode (None when its reset failed).
+        self.last_episode_id: str | None = None
         self._reset = self.create_client(ResetEpisode, topics.RESET_EPISODE)
         self.create_subscription(EpisodeStatus, topics.EPISODE_STATUS, self._on_episode,
                                  qos.STATUS_RECORDER)
@@ -58,6 +71,14 @@ class StackClient(Node):
                                  qos.STATUS_RECORDER)
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self._on_plan,
                                  qos.STATUS_RECORDER)
+        self.create_subscription(DiagnosticStatus, topics.RECORDER_STATUS, self._on_recorder,
+                                 qos.STATUS_RECORDER)
+
+    def _on_recorder(self, msg: DiagnosticStatus) -> None:
+        report = recorder_report_from_msg(msg)
+        if report is not None and report.episode_id:
+            with self._lock:
+                self._recorder_reports[report.episode_id].append(report)
 
     def _on_episode(self, msg: EpisodeStatus) -> None:
         with self._lock:
@@ -176,9 +197,30 @@ class StackClient(Node):
         times.execute = sum(s.execute_time for s in per_step.values())
         return times
 
+    def recording_of(self, episode_id: str, wait: float = RECORDER_REPORT_WAIT
+                     ) -> tuple[RecordingCode, str]:
+        """Was ``episode_id`` recorded whole (``bi3d.eval.recording.recording_verdict``)?
+        Waits up to ``wait`` s for the recorder's reports on its first and last status."""
+        deadline = time.monotonic() + wait
+        while True:
+            with self._lock:
+                statuses = list(self._episode_statuses.get(episode_id, []))
+                reports = list(self._recorder_reports.get(episode_id, []))
+            final = self._final(episode_id) or (statuses[-1] if statuses else None)
+            first = statuses[0] if statuses else None
+            verdict = recording_verdict(
+                episode_id,
+                None if first is None else StatusKey(first.step, first.state, first.error_code),
+                None if final is None else StatusKey(final.step, final.state, final.error_code),
+                reports)
+            if verdict[0] == RecordingCode.RECORDED or time.monotonic() >= deadline:
+                return verdict
+            time.sleep(0.05)
+
     def run_episode(self, task: str, variation: int, seed: int,
                     timeout: float) -> EpisodeResult:
         """Reset (task, variation, seed) and wait until the sim reports the episode's end."""
+        self.last_episode_id = None
         future = self._reset.call_async(
             ResetEpisode.Request(task=task, variation=variation, seed=seed))
         deadline = time.monotonic() + timeout
@@ -196,6 +238,7 @@ class StackClient(Node):
         reply = future.result()
         if not reply.success:  # the sim's reply says why in text only (unknown task, ...)
             return evaluator_failure(EvaluatorErrorCode.RESET_FAILED, reply.message)
+        self.last_episode_id = reply.episode_id
         final = None
         while final is None and time.monotonic() < deadline:
             time.sleep(0.02)

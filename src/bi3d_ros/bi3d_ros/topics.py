@@ -18,6 +18,7 @@ from bi3d.data.topics import (  # noqa: F401  (re-exported: the names nodes use)
     OBSERVATION,
     PLAN_STATUS,
     POLICY_STATUS,
+    RECORDER_STATUS,
     RESET_EPISODE,
     camera_topic,
 )

@@ -17,6 +17,8 @@ PLAN_STATUS = "plan_status"
 EPISODE_STATUS = "episode_status"
 POLICY_STATUS = "policy_status"
 RESET_EPISODE = "reset_episode"
+# The recorder's own status (diagnostic_msgs/DiagnosticStatus): not recorded or replayed.
+RECORDER_STATUS = "recorder_status"
 
 CAMERA_STREAMS = ("rgb", "depth", "camera_info")
 

@@ -11,6 +11,11 @@ so they never overlap the demo seeds a checkpoint was trained on.
 With ``--benchmark`` the episodes are the protocol's (``bi3d.eval.benchmark``: evaluation
 seeds, variations cycling, 25 per task unless ``--episodes``), the same ones
 ``bi3d_benchmark`` runs in process, and the table lists the published averages.
+
+With ``--require-recorder`` every episode must also be recorded whole, as the recorder
+itself reports it (``recorder_status``; ``bi3d.eval.recording``): the report is still
+written, but the episodes that were not are listed with their ``RecordingCode`` and the
+exit status is 3 (``EXIT_NOT_RECORDED``).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from bi3d.sim.tasks import TASKS
 from bi3d_ros.dds import apply_network_defaults
 
 EVAL_SEED_START = 100_000
+EXIT_NOT_RECORDED = 3  # --require-recorder and some episode was not recorded whole
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -50,7 +56,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         choices=[Split.EVAL_SEEN.value, Split.EVAL_UNSEEN.value],
                         help="with --benchmark: which evaluation split")
     parser.add_argument("--require-recorder", action="store_true",
-                        help="wait until the recorder subscribes before the first episode")
+                        help="wait until the recorder subscribes before the first episode, "
+                        "and exit 3 naming every episode it did not record whole")
     args = parser.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:
         parser.error("--episodes must be >= 1")
@@ -73,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from bi3d.codes import RecordingCode
     from bi3d_ros.evaluation import StackClient
 
     rclpy.init()
@@ -82,11 +90,19 @@ def main(argv: list[str] | None = None) -> int:
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     results = []
+    not_recorded: list[str] = []
     try:
         client.wait_for_stack(timeout=120.0, require_recorder=args.require_recorder)
         for task, variation, seed in tqdm(episodes_to_run(args), desc="episodes", unit="ep"):
             result = client.run_episode(task, variation, seed, args.timeout)
             results.append(result)
+            episode_id = client.last_episode_id
+            if args.require_recorder and episode_id:
+                code, why = client.recording_of(episode_id)
+                if code != RecordingCode.RECORDED:
+                    not_recorded.append(f"{task} variation {variation} seed {seed} "
+                                        f"(episode {episode_id}): {code.name}: {why}")
+                    tqdm.write(f"not recorded: {not_recorded[-1]}")
             # Enum names (SUCCESS, planner:IK_FAILED, ...) first, the text for people after.
             failure = result.failure
             tqdm.write(f"{task} seed {result.seed}: {result.state.name} after {result.steps} "
@@ -106,6 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     summary = write_report(results, args.out, args.title, command, published)
     print(markdown_table(summary, args.title, published))
     print(f"report: {args.out / 'results.md'}, {args.out / 'success.png'}")
+    if not_recorded:
+        print(f"error: {len(not_recorded)} of {len(results)} episodes were not recorded "
+              "whole (--require-recorder):\n  " + "\n  ".join(not_recorded), file=sys.stderr)
+        return EXIT_NOT_RECORDED
     return 0
 
 

@@ -1,0 +1,68 @@
+"""Whether an episode was recorded whole, from what the recorder itself reports (ROS-free).
+
+The recorder publishes a ``RecorderReport`` (as a diagnostic_msgs/DiagnosticStatus on
+``recorder_status``) each time it writes an ``episode_status`` into its episode's bag. The
+evaluator compares those reports with the statuses it saw itself. Why not the ROS graph:
+a recorder killed with ``kill -9`` stays in the graph until its DDS lease runs out (tens of
+seconds with Fast DDS' defaults), and a subscription proves nothing about what reached
+the bag; a report of the very status written does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from bi3d.codes import RecorderEvent, RecordingCode
+
+
+@dataclass(frozen=True)
+class RecorderReport:
+    """One recorder_status. ``session`` names the recorder process (host, pid, start), so
+    a restarted recorder is told from the one before it."""
+
+    event: RecorderEvent
+    session: str
+    text: str = ""
+    episode_id: str = ""
+    step: int = 0
+    state: int = 0
+    error_code: int = 0
+    bag: str = ""
+    messages: int = 0  # in that bag so far
+    pending_dropped: int = 0  # messages of this episode dropped at the recorder's byte cap
+
+
+@dataclass(frozen=True)
+class StatusKey:
+    """What identifies one episode_status: the recorder echoes these for a written one."""
+
+    step: int
+    state: int
+    error_code: int
+
+
+def recording_verdict(episode_id: str, first: StatusKey | None, last: StatusKey | None,
+                      reports: list[RecorderReport]) -> tuple[RecordingCode, str]:
+    """Was ``episode_id`` recorded whole? ``first``/``last``: the first and last status the
+    evaluator saw of it; ``reports``: every recorder report seen. Returns the code and a
+    text for people. Whole means: one recorder process wrote both the first and the last
+    status and dropped none of the episode's messages."""
+    mine = [r for r in reports
+            if r.event == RecorderEvent.STATUS_RECORDED and r.episode_id == episode_id]
+    if not mine:
+        return RecordingCode.NOT_RECORDED, "no recorder reported writing any of its statuses"
+    sessions = sorted({r.session for r in mine})
+    if len(sessions) > 1:
+        return RecordingCode.SPLIT, f"written by {len(sessions)} recorder processes: {sessions}"
+    written = {StatusKey(r.step, r.state, r.error_code) for r in mine}
+    missing = [name for name, key in (("first", first), ("last", last))
+               if key is not None and key not in written]
+    if missing:
+        return (RecordingCode.INCOMPLETE,
+                f"the recorder did not report writing the episode's {' and '.join(missing)} "
+                "status")
+    dropped = max(r.pending_dropped for r in mine)
+    if dropped:
+        return (RecordingCode.MESSAGES_DROPPED,
+                f"the recorder dropped {dropped} of its messages at its pending byte cap")
+    return RecordingCode.RECORDED, f"in {mine[-1].bag} ({mine[-1].messages} messages)"
