@@ -68,8 +68,11 @@ start planner
 start policy -p checkpoint:="$CHECKPOINT"
 
 # shellcheck disable=SC2086  # TASKS is a list of names
+# Exit 3: some episode was not recorded whole (it says which); the bags are listed anyway.
+rc=0
 bi3d_evaluate --benchmark peract2 --split "$SPLIT" --tasks $TASKS --episodes "$EPISODES" \
-  --out "$OUT/eval" --require-recorder --title "closed loop, $(basename "$CHECKPOINT")"
+  --out "$OUT/eval" --require-recorder --title "closed loop, $(basename "$CHECKPOINT")" || rc=$?
 stop_all
 bi3d_bag_info "$OUT"/bags/* | grep -E "^(bag|messages|metadata)" || true
 echo "[run_stack] success table: $OUT/eval/results.md, bags: $OUT/bags"
+exit "$rc"
