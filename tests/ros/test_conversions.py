@@ -217,3 +217,22 @@ def test_bad_trajectories_are_rejected_with_the_reason():
     msg.points[1].time_from_start = msg.points[0].time_from_start
     with pytest.raises(conv.MessageError, match="strictly increasing"):
         conv.trajectory_from_msg(msg)
+
+
+def test_recorder_reports_round_trip_through_a_diagnostic_status():
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from bi3d.codes import RecorderEvent
+    from bi3d.eval.recording import RecorderReport
+
+    report = RecorderReport(RecorderEvent.PENDING_DROPPED, "host:12:34", "dropped 3",
+                            "ep-1", 4, 1, 0, "bags/ep-1", 17, 3)
+    msg = conv.recorder_status_to_msg(report)
+    assert msg.level == DiagnosticStatus.WARN and msg.hardware_id == "host:12:34"
+    assert conv.recorder_report_from_msg(msg) == report
+    ok = conv.recorder_status_to_msg(
+        dataclasses.replace(report, event=RecorderEvent.STATUS_RECORDED))
+    assert ok.level == DiagnosticStatus.OK
+    assert conv.recorder_report_from_msg(DiagnosticStatus(name="other_tool")) is None
+    ok.values[-1].value = "x"  # a value that does not parse: no report
+    assert conv.recorder_report_from_msg(ok) is None
