@@ -1,8 +1,12 @@
 """planner_node: BimanualKeypose in, one JointTrajectory for both arms and grippers out.
 
-Glue only: the planning is ``bi3d.planning.BimanualPlanner``. Plans start from the latest
-joint state; the collision world mirrors the scene objects of the latest Observation.
-Every outcome is published on ``plan_status``; a failure never sends a trajectory.
+Glue only: the planning is ``bi3d.planning.BimanualPlanner`` and which keypose is planned
+from which state is ``bi3d.planning.requests.PlanRequests``: a keypose is planned from the
+joints and scene objects of the Observation it answers (episode_id, step), never from an
+older one. Every input gets a status on ``plan_status`` (a refused observation, a stale,
+duplicate, unframed or malformed keypose too; the check's name leads the text); a failure
+never sends a trajectory. With ``require_observation`` false and no observation yet, it
+plans from the latest ``joint_states`` sample (a planner without a sim bridge).
 """
 
 from __future__ import annotations
@@ -14,13 +18,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from bi3d import robot
+from bi3d.codes import Rejection
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
-from bi3d.types import JointStateData, SceneObjectState
+from bi3d.planning.requests import PENDING_TIMEOUT, Outcome, PlanJob, PlanRequests
 from bi3d_msgs.msg import BimanualKeypose, Observation, PlanStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
-from bi3d_ros.params import declare_float, declare_int
+from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
 
@@ -43,11 +47,15 @@ class PlannerNode(Node):
         )
         self._planner = BimanualPlanner(self._config)
         self.add_on_set_parameters_callback(self._on_parameters)
-
-        self._joint_state: JointStateData | None = None
-        self._latest_observation: tuple[str, int] | None = None  # (episode_id, step)
-        self._pending: tuple[BimanualKeypose, float] | None = None  # keypose, arrival time
-        self._objects: list[SceneObjectState] = []
+        self._requests = PlanRequests(
+            require_observation=declare_value(
+                self, "require_observation", True,
+                "plan a keypose only from the Observation it answers; false: plan from "
+                "joint_states while no observation has come (no sim bridge)", read_only=True),
+            pending_timeout=declare_float(
+                self, "pending_timeout", PENDING_TIMEOUT,
+                "s a keypose waits for the observation it answers before UNOBSERVED",
+                0.1, 600.0, read_only=True))
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.SENSOR)
         self.create_subscription(Observation, topics.OBSERVATION, self._on_observation,
                                  qos.OBSERVATION)
@@ -55,6 +63,7 @@ class PlannerNode(Node):
         self._trajectory_pub = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
                                                      qos.COMMAND)
         self._status_pub = self.create_publisher(PlanStatus, topics.PLAN_STATUS, qos.STATUS)
+        self.create_timer(0.5, lambda: self._handle(self._requests.expire(self._now())))
         self.get_logger().info(f"planner ready: {self._config}")
 
     def _now(self) -> float:
@@ -76,27 +85,28 @@ class PlannerNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_joint_state(self, msg: JointState) -> None:
-        try:
-            self._joint_state = conv.joint_state_from_msg(msg)
-        except conv.MessageError as err:
-            self.get_logger().warning(f"ignoring joint state: {err}")
+        refused = self._requests.joint_state(lambda: conv.joint_state_from_msg(msg))
+        if refused:  # no episode to report it against: the next keypose's status says it
+            self.get_logger().warning(f"joint state refused: {refused}",
+                                      throttle_duration_sec=5.0)
 
     def _on_observation(self, msg: Observation) -> None:
-        self._latest_observation = (msg.episode_id, msg.step)
-        try:
-            self._objects = [conv.scene_object_from_msg(o) for o in msg.objects]
-            # The observation's joints are at rest: the state the next plan must start from
-            # (a best-effort joint_states sample may be from mid-motion or lost).
-            self._joint_state = conv.joint_state_from_msg(msg.joint_state)
-        except conv.MessageError as err:
-            self.get_logger().warning(f"ignoring observation scene: {err}")
-        pending, self._pending = self._pending, None
-        if pending is not None:
-            if (pending[0].episode_id, pending[0].step) == self._latest_observation:
-                self._plan(*pending)
+        def decode():
+            return (conv.joint_state_from_msg(msg.joint_state, "observation joint_state"),
+                    [conv.scene_object_from_msg(o) for o in msg.objects])
+        self._handle(self._requests.observation(msg.episode_id, msg.step,
+                                                msg.header.frame_id, decode, self._now()))
+
+    def _on_keypose(self, msg: BimanualKeypose) -> None:
+        self._handle(self._requests.keypose(msg.episode_id, msg.step, msg.header.frame_id,
+                                            lambda: conv.keypose_from_msg(msg), self._now()))
+
+    def _handle(self, outcomes: list[Outcome]) -> None:
+        for outcome in outcomes:
+            if isinstance(outcome, Rejection):
+                self._report(outcome.code, outcome.message, outcome.episode_id, outcome.step)
             else:
-                self.get_logger().info(f"dropping keypose {pending[0].episode_id}/"
-                                       f"{pending[0].step}: not for the latest observation")
+                self._plan(outcome)
 
     def _report(self, code: PlanStatusCode, text: str, episode_id: str, step: int,
                 planning_time: float = 0.0, duration: float = 0.0) -> None:
@@ -105,46 +115,19 @@ class PlannerNode(Node):
         if code != PlanStatusCode.NONE:
             self.get_logger().error(f"plan for {episode_id}/{step} failed ({code.name}): {text}")
 
-    def _on_keypose(self, msg: BimanualKeypose) -> None:
-        """Plan a keypose against the observation it answers: with observations coming in,
-        one for another (episode, step) waits until its observation arrives (the topics
-        race) and is dropped when a different one does (a late answer to an old step, or
-        history replayed to a restarted planner). Without observations (joint states
-        only) every keypose is planned."""
-        received = self._now()
-        latest = self._latest_observation
-        if latest is not None and (msg.episode_id, msg.step) != latest:
-            self._pending = (msg, received)
-            return
-        self._plan(msg, received)
-
-    def _plan(self, msg: BimanualKeypose, received: float) -> None:
+    def _plan(self, job: PlanJob) -> None:
         started = time.perf_counter()
-        try:
-            keypose = conv.keypose_from_msg(msg)
-        except conv.MessageError as err:
-            self._report(PlanStatusCode.INVALID_INPUT, str(err), msg.episode_id, msg.step)
-            return
-        if self._joint_state is None:
-            self._report(PlanStatusCode.NO_JOINT_STATE, "no joint state received yet",
-                         msg.episode_id, msg.step)
-            return
-        try:
-            arms = self._joint_state.position_of(robot.arm_joint_names())
-            fingers = self._joint_state.position_of(robot.finger_joint_names())
-        except KeyError as err:
-            self._report(PlanStatusCode.NO_JOINT_STATE, str(err), msg.episode_id, msg.step)
-            return
-        result = self._planner.plan(arms, fingers, keypose, self._objects)
+        kp = job.keypose
+        result = self._planner.plan(job.arms, job.fingers, kp, job.objects)
         elapsed = time.perf_counter() - started
         if result.status != PlanStatusCode.NONE:
-            self._report(result.status, result.message, msg.episode_id, msg.step, elapsed)
+            self._report(result.status, result.message, kp.episode_id, kp.step, elapsed)
             return
         # Stamped with the keypose's arrival: the sim refuses a trajectory stamped before
         # the observation it is waiting on (planned from an older state).
-        self._trajectory_pub.publish(conv.trajectory_to_msg(result.trajectory, received))
+        self._trajectory_pub.publish(conv.trajectory_to_msg(result.trajectory, job.received))
         self._report(PlanStatusCode.NONE, "ok" + (" (direct)" if result.direct else ""),
-                     msg.episode_id, msg.step, elapsed, result.duration)
+                     kp.episode_id, kp.step, elapsed, result.duration)
 
     def close(self) -> None:
         self._planner.close()

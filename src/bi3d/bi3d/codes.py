@@ -10,6 +10,13 @@ other, and no one learns *why* something failed by parsing text: the text is for
 - ``EvaluatorErrorCode``: what the evaluator itself detects (it publishes no status)
 - ``RecorderEvent``: what the recorder's ``recorder_status`` reports
 - ``RecordingCode``: whether the evaluator saw an episode recorded whole
+- ``InputCheck``: which input check refused a message (planner, policy); in no message
+- ``TrajectoryErrorCode``: which check of the sim's refused a trajectory; in no message
+
+``InputCheck`` and ``TrajectoryErrorCode`` name the *check* behind a coarse message code (INVALID_INPUT, BAD_OBSERVATION,
+INVALID_TRAJECTORY) without a message change: a ``Rejection`` publishes the coarse code as
+the status code and starts the text with the check's name (``"STALE_STEP: ..."``), so a
+person reads which check and why, and code acts on the status code alone.
 
 A ``Failure`` is one failed episode's cause as a value: the ``Stage`` that failed, the code
 as that stage's enum, and the human text.
@@ -114,6 +121,66 @@ class RecordingCode(IntEnum):
     INCOMPLETE = 2  # the recorder did not report writing the episode's first or last status
     SPLIT = 3  # more than one recorder process wrote it (a restart): the bag is in pieces
     MESSAGES_DROPPED = 4  # the recorder dropped some of its messages at its byte cap
+
+
+class InputCheck(IntEnum):
+    """The check of a node's input that refused it (the status code stays the message's own).
+
+    Each goes out under a code of the node's own status message (the planner's
+    INVALID_INPUT or NO_JOINT_STATE, the policy's BAD_OBSERVATION), with the member's name
+    leading the text (``Rejection.message``).
+    """
+
+    NONE = 0
+    EMPTY_EPISODE_ID = 1  # a keypose or observation naming no episode
+    STALE_STEP = 2  # a keypose for an earlier step of the episode now observed
+    STALE_EPISODE = 3  # a keypose for an episode that is no longer the one observed
+    UNOBSERVED = 4  # a keypose whose observation never came (another came, or a timeout)
+    SUPERSEDED = 5  # a keypose waiting for its observation, replaced by a newer keypose
+    DUPLICATE = 6  # a second keypose for a step already answered
+    WRONG_FRAME = 7  # header.frame_id is not the frame the field is defined in
+    MALFORMED = 8  # a field the node reads cannot be decoded (NaN, sizes, zero quaternion)
+    OBSERVATION_REJECTED = 9  # the step's observation was refused: no state to plan from
+    JOINT_STATE_REJECTED = 10  # the latest joint_states sample was refused (standalone)
+    NO_STATE = 11  # no joint state or observation received yet
+    DEPTH_OUT_OF_RANGE = 12  # depth outside the camera's near/far range (or non-finite)
+    UNUSABLE = 13  # decodes, but not what the consumer needs (cameras missing, too small)
+
+
+class TrajectoryErrorCode(IntEnum):
+    """Which check of ``bi3d.sim.execution`` (or the sim bridge) refused a trajectory; it
+    goes out as EpisodeStatus INVALID_TRAJECTORY with the member's name leading the text."""
+
+    OK = 0
+    BAD_JOINT_NAMES = 1  # not the 14 arm joints once each (fingers optional), or unknown
+    BAD_SHAPE = 2  # positions / times of inconsistent sizes
+    NOT_FINITE = 3  # NaN or inf
+    BEYOND_LIMITS = 4  # a position outside the Panda's joint (or finger) range
+    BAD_TIMES = 5  # times negative, not strictly increasing, or too long
+    START_MISMATCH = 6  # the first point is not the arms' current position
+    VELOCITY_LIMIT = 7  # faster than the Panda's joint velocity limits
+    ACCELERATION_LIMIT = 8  # harder than the Panda's joint acceleration limits
+    MALFORMED = 9  # the message itself does not decode (lengths, NaN, empty)
+    NO_EPISODE = 10  # no episode is running
+    STALE = 11  # stamped before the current observation: planned for an earlier step
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """One refused input: the status ``code`` a node publishes (its message's enum), the
+    ``check`` that refused it, the human ``text``, and the (episode_id, step) it answers."""
+
+    code: IntEnum
+    check: IntEnum
+    text: str
+    episode_id: str = ""
+    step: int = 0
+
+    @property
+    def message(self) -> str:
+        """The status text: the check's name first, so a reader (and a table of results)
+        sees which check without a message change; code acts on ``code`` alone."""
+        return f"{self.check.name}: {self.text}"
 
 
 class Stage(StrEnum):
