@@ -26,7 +26,13 @@ from bi3d.codes import (
 from bi3d.eval.episode import Episode
 from bi3d.sim.config import RENDERERS, CameraConfig, SceneConfig
 from bi3d.sim.env import BimanualSim
-from bi3d.sim.execution import TrajectoryError, execute_trajectory
+from bi3d.sim.execution import (
+    START_TOLERANCE,
+    TrajectoryError,
+    TrajectoryErrorCode,
+    execute_trajectory,
+    request_problem,
+)
 from bi3d.sim.tasks import TASKS
 from bi3d.types import CAMERA_NAMES
 from bi3d_msgs.msg import EpisodeStatus, Observation, PlanStatus, PolicyStatus
@@ -62,6 +68,11 @@ class SimBridgeNode(Node):
             self, "step_timeout", 120.0,
             "seconds to wait for a trajectory after an observation before the episode "
             "ends with STEP_TIMEOUT (policy or planner gone)", 1.0, 3600.0, read_only=True)
+        self._start_tolerance = declare_float(
+            self, "start_tolerance", START_TOLERANCE,
+            "rad per arm joint a trajectory's first point may differ from the current "
+            "joints; beyond it the trajectory is refused (START_MISMATCH)", 0.0, 1.0,
+            read_only=True)
         self._sim = BimanualSim(SceneConfig(cameras=CameraConfig(
             image_size=image_size, names=cameras, renderer=renderer)))
         self._episode = Episode(step_limit=step_limit)
@@ -161,27 +172,29 @@ class SimBridgeNode(Node):
         self._publish_observation(obs)
         return response
 
+    def _refuse_trajectory(self, err: TrajectoryError) -> None:
+        """INVALID_TRAJECTORY, the check's name leading the text. Nothing moved: the
+        episode goes on and waits for a valid trajectory (the evaluator ends it)."""
+        self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
+                             f"{err.code.name}: trajectory rejected: {err}")
+
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        if not self._episode.running:
-            self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
-                                 "trajectory rejected: no running episode; call reset_episode")
-            return
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-        if 0 < stamp < self._observed_at:
-            # Planned before the observation it would act on: a late answer to an earlier
-            # step or episode (JointTrajectory carries no episode id). Not executed.
-            self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
-                                 "trajectory rejected: stamped before the current observation "
-                                 "(a stale plan for an earlier step)")
+        problem = request_problem(self._episode.running, stamp, self._observed_at)
+        if problem is not None:
+            self._refuse_trajectory(problem)
             return
         started = time.perf_counter()
         try:
-            execute_trajectory(self._sim.scene, conv.trajectory_from_msg(msg), self._on_frame)
+            traj = conv.trajectory_from_msg(msg, strict=False)  # the checks are the sim's
+        except conv.MessageError as err:
+            self._refuse_trajectory(TrajectoryError(TrajectoryErrorCode.MALFORMED, str(err)))
+            return
+        try:
+            execute_trajectory(self._sim.scene, traj, self._on_frame, self._start_tolerance)
             self._execute_time = time.perf_counter() - started
-        except (conv.MessageError, TrajectoryError) as err:
-            # Nothing moved: the episode goes on and waits for a valid trajectory.
-            self._publish_status(EpisodeErrorCode.INVALID_TRAJECTORY,
-                                 f"trajectory rejected: {err}")
+        except TrajectoryError as err:
+            self._refuse_trajectory(err)
             return
         state = self._episode.advance(self._sim.success())
         if state == EpisodeState.RUNNING:

@@ -11,6 +11,7 @@ running. Building messages is the ROS layer's job (``bi3d_ros.conversions``).
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
@@ -141,16 +142,20 @@ def joint_state_from_msg(msg: Any, what: str = "joint_state") -> JointStateData:
     return JointStateData(names=names, positions=positions, velocities=velocities)
 
 
-def trajectory_from_msg(msg: Any) -> JointTrajectoryData:
+def trajectory_from_msg(msg: Any, strict: bool = True) -> JointTrajectoryData:
     """trajectory_msgs/JointTrajectory -> validated JointTrajectoryData: consistent lengths,
     finite values, strictly increasing times. Velocities and accelerations are read when
-    every point has them (None otherwise)."""
+    every point has them (None otherwise).
+
+    ``strict=False`` checks only what building the arrays needs (every point's lengths
+    match the joint names) and leaves names, values and times to the consumer: the sim's
+    ``validate_trajectory`` names each of those checks with its own code."""
     names = list(msg.joint_names)
-    if not names:
+    if strict and not names:
         raise MessageError("joint_trajectory: no joint names")
-    if len(set(names)) != len(names):
+    if strict and len(set(names)) != len(names):
         raise MessageError("joint_trajectory: duplicate joint names")
-    if not msg.points:
+    if strict and not msg.points:
         raise MessageError("joint_trajectory: no points")
     n = len(names)
     for i, point in enumerate(msg.points):
@@ -168,22 +173,22 @@ def trajectory_from_msg(msg: Any) -> JointTrajectoryData:
                 f"for {n} joints"
             )
     positions = np.array([p.positions for p in msg.points], dtype=np.float64)
-    times = np.array([duration_from_msg(p.time_from_start) for p in msg.points])
-    if not np.all(np.isfinite(positions)):
+    times = np.array([duration_from_msg(p.time_from_start) for p in msg.points], dtype=np.float64)
+    if strict and not np.all(np.isfinite(positions)):
         raise MessageError("joint_trajectory: positions contain NaN or inf")
-    if np.any(np.diff(times) <= 0):
+    if strict and np.any(np.diff(times) <= 0):
         raise MessageError("joint_trajectory: time_from_start must be strictly increasing")
     velocities = None
-    if all(len(p.velocities) == n for p in msg.points):
+    if msg.points and all(len(p.velocities) == n for p in msg.points):
         velocities = np.array([p.velocities for p in msg.points], dtype=np.float64)
-        if not np.all(np.isfinite(velocities)):
+        if strict and not np.all(np.isfinite(velocities)):
             raise MessageError("joint_trajectory: velocities contain NaN or inf")
     # The planner sends accelerations (its time parameterisation); they were dropped here,
     # so a received or bagged trajectory differed from the one planned.
     accelerations = None
-    if all(len(p.accelerations) == n for p in msg.points):
+    if msg.points and all(len(p.accelerations) == n for p in msg.points):
         accelerations = np.array([p.accelerations for p in msg.points], dtype=np.float64)
-        if not np.all(np.isfinite(accelerations)):
+        if strict and not np.all(np.isfinite(accelerations)):
             raise MessageError("joint_trajectory: accelerations contain NaN or inf")
     return JointTrajectoryData(joint_names=names, times=times, positions=positions,
                                velocities=velocities, accelerations=accelerations)
@@ -220,26 +225,39 @@ def scene_object_from_msg(msg: Any) -> SceneObjectState:
 # --- observation and keypose ---------------------------------------------------------
 
 
-def observation_from_msg(msg: Any) -> ObservationData:
+def observation_from_msg(msg: Any, cameras: Collection[str] | None = None,
+                         scene: bool = True) -> ObservationData:
     """bi3d_msgs/Observation -> validated ObservationData. Camera set, image size and depth
-    checks that depend on the consumer (e.g. the policy's expected cameras) are left to it."""
+    checks that depend on the consumer (e.g. the policy's expected cameras) are left to it.
+
+    A consumer decodes only the fields it reads, so a malformed field it never reads cannot
+    refuse the message: ``cameras`` keeps (and decodes) only the views of those names (all
+    when None); ``scene=False`` skips the joint state and the scene objects (returned
+    empty), which the policy does not read and the planner does.
+    """
     names = [c.name for c in msg.cameras]
     if len(set(names)) != len(names):
         raise MessageError(f"observation: duplicate camera names {names}")
+    views = [c for c in msg.cameras if cameras is None or c.name in cameras]
+    if scene:
+        joint_state = joint_state_from_msg(msg.joint_state, "observation joint_state")
+        objects = [scene_object_from_msg(o) for o in msg.objects]
+    else:
+        joint_state, objects = JointStateData(names=[], positions=np.zeros(0)), []
     return ObservationData(
         episode_id=msg.episode_id,
         step=msg.step,
         task=msg.task,
         variation=msg.variation,
         instruction=msg.instruction,
-        cameras=[camera_from_msg(c) for c in msg.cameras],
-        joint_state=joint_state_from_msg(msg.joint_state, "observation joint_state"),
+        cameras=[camera_from_msg(c) for c in views],
+        joint_state=joint_state,
         ee_poses=(
             pose_from_msg(msg.left_ee_pose, "left_ee_pose"),
             pose_from_msg(msg.right_ee_pose, "right_ee_pose"),
         ),
         gripper_open=(bool(msg.left_open), bool(msg.right_open)),
-        objects=[scene_object_from_msg(o) for o in msg.objects],
+        objects=objects,
         stamp=time_from_msg(msg.header.stamp),
     )
 

@@ -67,8 +67,9 @@ class BimanualSim:
             objects=s.scene_objects(), stamp=s.frame * s.config.frame_dt)
 
     def validate(self, trajectory: JointTrajectoryData) -> None:
-        """Raise ``TrajectoryError`` (with ``.code``) without touching the scene."""
-        validate_trajectory(trajectory)
+        """Raise ``TrajectoryError`` (with ``.code``) without touching the scene; the first
+        point is checked against the arms' current joints."""
+        validate_trajectory(trajectory, self.scene.joint_positions())
 
     def execute(self, trajectory: JointTrajectoryData) -> int:
         """Execute arms + grippers until at rest; returns control frames simulated."""
