@@ -15,14 +15,15 @@ import time
 import torch
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from bi3d.codes import PolicyErrorCode, PolicyState
+from bi3d.codes import PolicyErrorCode, PolicyState, Rejection
 from bi3d.policy.interface import CheckpointError, Policy
 from bi3d.policy.loading import load_policy, policy_inputs
-from bi3d.policy.observation_check import observation_problems
+from bi3d.policy.observation_check import read_observation
+from bi3d.sim.config import DEPTH_FAR, DEPTH_NEAR
 from bi3d_msgs.msg import BimanualKeypose, Observation, PolicyStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
-from bi3d_ros.params import declare_int, declare_value
+from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
 
@@ -34,6 +35,12 @@ class PolicyNode(LifecycleNode):
         # One thread: with two on a loaded 2-core machine OpenMP spin-waits made a
         # denoising step ~90x slower (docs/results/policy.md).
         declare_int(self, "threads", 1, "torch CPU threads", 1, 64, read_only=True)
+        # The cameras' clip planes: depth outside them is refused (DEPTH_OUT_OF_RANGE).
+        self._depth_range = (
+            declare_float(self, "depth_near", DEPTH_NEAR, "cameras' near plane, m", 0.0, 100.0,
+                          read_only=True),
+            declare_float(self, "depth_far", DEPTH_FAR, "cameras' far plane, m", 0.0, 1000.0,
+                          read_only=True))
         autostart = declare_value(self, "autostart", True,
                                   "configure and activate at start", read_only=True)
         self._policy: Policy | None = None
@@ -111,17 +118,10 @@ class PolicyNode(LifecycleNode):
             code, text = self._load_error
             self._report(PolicyState.ERROR, code, text, episode, step)
             return
-        try:
-            obs = conv.observation_from_msg(msg)
-        except conv.MessageError as err:
-            self._report(PolicyState.READY, PolicyErrorCode.BAD_OBSERVATION, str(err),
-                         episode, step)
-            return
         cameras, size = policy_inputs(self._policy)
-        problems = observation_problems(obs, cameras, size)
-        if problems:
-            self._report(PolicyState.READY, PolicyErrorCode.BAD_OBSERVATION,
-                         "; ".join(problems), episode, step)
+        obs = read_observation(msg, cameras, size, *self._depth_range)
+        if isinstance(obs, Rejection):
+            self._report(PolicyState.READY, obs.code, obs.message, episode, step)
             return
         if obs.step == 0:
             self._policy.reset()  # a new episode

@@ -37,6 +37,7 @@ from bi3d.data.decode import (  # noqa: F401  (re-exported: the nodes' decoders)
     trajectory_from_msg,
 )
 from bi3d.eval.recording import RecorderReport
+from bi3d.frames import WORLD_FRAME, optical_frame
 from bi3d_msgs.msg import (
     BimanualKeypose,
     CameraView,
@@ -46,8 +47,6 @@ from bi3d_msgs.msg import (
     PolicyStatus,
     SceneObject,
 )
-
-WORLD_FRAME = "world"
 
 # --- time ---------------------------------------------------------------------------
 
@@ -116,7 +115,7 @@ def camera_info_to_msg(intrinsics: np.ndarray, width: int, height: int, stamp: f
 
 
 def camera_to_msg(frame: types.CameraFrame, stamp: float) -> CameraView:
-    frame_id = f"{frame.name}_optical"
+    frame_id = optical_frame(frame.name)
     h, w = frame.depth.shape
     return CameraView(
         name=frame.name,

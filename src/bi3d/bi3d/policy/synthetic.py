@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bi3d.robot import TABLE_TOP_HEIGHT, all_joint_names
+from bi3d.sim.config import DEPTH_FAR
 from bi3d.types import (
     CAMERA_NAMES,
     BimanualKeyposeData,
@@ -56,7 +57,10 @@ def intrinsics(size: int, fov_deg: float = 60.0) -> np.ndarray:
 def render(
     eye: np.ndarray, R: np.ndarray, K: np.ndarray, size: int, boxes: list[dict]
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ray-cast (size, size, 3) uint8 RGB and (size, size) depth m (0 where nothing is hit)."""
+    """Ray-cast (size, size, 3) uint8 RGB and (size, size) depth m (0 where nothing is hit).
+
+    Depth stops at the sim cameras' far plane (``DEPTH_FAR``), as PyBullet's does: a
+    consumer refuses depth beyond it (bi3d.policy.observation_check)."""
     v, u = np.mgrid[0:size, 0:size].astype(np.float64)
     rays_cam = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(K).T  # cam z = 1
     d = rays_cam @ R.T  # world directions; ray parameter t equals optical depth
@@ -85,6 +89,7 @@ def render(
             depth[hit] = t_near[hit]
             rgb[hit] = np.asarray(_COLORS[box["color"]]) * shade[hit][:, None]
     depth[~np.isfinite(depth)] = 0.0
+    depth = np.minimum(depth, DEPTH_FAR)
     return rgb.clip(0, 255).astype(np.uint8), depth.astype(np.float32)
 
 

@@ -13,6 +13,10 @@ RENDERERS = ("tiny", "opengl")
 OPTIONAL_CAMERAS: tuple[str, ...] = ("overhead",)
 ALL_CAMERAS: tuple[str, ...] = CAMERA_NAMES + OPTIONAL_CAMERAS
 GRASP_MODES = ("auto", "friction", "attach")
+# Clip planes of every camera, m: depth images hold values in [near, far] (far where
+# nothing is hit). Consumers check received depth against them (bi3d.policy.observation_check).
+DEPTH_NEAR = 0.01
+DEPTH_FAR = 5.0
 # Share of the Panda visual mesh faces kept by default (SceneConfig.arm_visual_face_fraction).
 DEFAULT_ARM_VISUAL_FACE_FRACTION = 0.1
 
@@ -33,8 +37,8 @@ class CameraConfig:
     image_size: int = 256
     names: tuple[str, ...] = CAMERA_NAMES
     renderer: str = "tiny"
-    near: float = 0.01
-    far: float = 5.0
+    near: float = DEPTH_NEAR
+    far: float = DEPTH_FAR
     static_background: bool = True
 
     def __post_init__(self) -> None:
