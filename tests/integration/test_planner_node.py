@@ -36,7 +36,8 @@ def _reachable_keypose(step: int) -> BimanualKeyposeData:
 
 @pytest.fixture
 def planner(tmp_path):
-    node = NodeProcess("planner", ["-p", "time_budget:=5.0"], tmp_path / "planner.log")
+    node = NodeProcess("planner", ["-p", "time_budget:=5.0", "-p", "require_observation:=false"],
+                       tmp_path / "planner.log")
     probe = TopicProbe()
     probe.subscribe(JointTrajectory, topics.JOINT_TRAJECTORY, qos.COMMAND)
     probe.subscribe(PlanStatus, topics.PLAN_STATUS, qos.STATUS)
