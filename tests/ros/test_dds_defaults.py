@@ -8,7 +8,14 @@ import subprocess
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from bi3d_ros.dds import apply_isolated_run_defaults, apply_network_defaults, fastdds_profile_path
+from bi3d_ros.dds import (
+    DOMAIN_IDS,
+    apply_isolated_run_defaults,
+    apply_network_defaults,
+    claim_domain_id,
+    fastdds_profile_path,
+    release_domain_id,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 DDS_VARS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE",
@@ -24,14 +31,49 @@ def test_defaults_fill_an_empty_environment():
     assert applied == env
 
 
-def test_isolated_runs_get_a_safe_private_domain_unless_one_is_set():
+def test_isolated_runs_get_a_safe_private_domain_unless_one_is_set(tmp_path):
     env: dict[str, str] = {}
-    applied = apply_isolated_run_defaults(env)
-    assert 1 <= int(env["ROS_DOMAIN_ID"]) <= 100  # ROS: 0..101 are safe on Linux
+    applied = apply_isolated_run_defaults(env, lock_dir=tmp_path)
+    assert 1 <= int(env["ROS_DOMAIN_ID"]) <= 101  # ROS: 0..101 are safe on Linux; 0 is default
     assert applied["ROS_DOMAIN_ID"] == env["ROS_DOMAIN_ID"]
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     env = {"ROS_DOMAIN_ID": "7"}
     assert "ROS_DOMAIN_ID" not in apply_isolated_run_defaults(env) and env["ROS_DOMAIN_ID"] == "7"
+    release_domain_id(tmp_path)
+
+
+def _claim_in_child(lock_dir: Path, start: int, hold: bool = False) -> subprocess.Popen:
+    """A separate process claiming from ``start``; prints its id (and, with ``hold``,
+    keeps the claim until its stdin closes)."""
+    code = ("import sys; from pathlib import Path; from bi3d_ros.dds import claim_domain_id; "
+            f"print(claim_domain_id(Path({str(lock_dir)!r}), start={start}), flush=True)"
+            + ("; sys.stdin.read()" if hold else ""))
+    return subprocess.Popen(["python", "-c", code], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+
+
+def test_concurrent_runs_never_share_a_domain(tmp_path):
+    """Runs whose pids would have hashed to one id (same start) each get their own, in
+    1..101, and an id comes free when its holder exits, even by SIGKILL."""
+    start = 100  # the last id, 101: the next claims wrap around to 1, 2
+    mine = claim_domain_id(tmp_path, start=start)
+    assert claim_domain_id(tmp_path, start=5) == mine  # one claim per process
+    holders = [_claim_in_child(tmp_path, start, hold=True) for _ in range(2)]
+    try:
+        ids = [int(p.stdout.readline()) for p in holders]
+        assert mine == 101 and sorted(ids) == [1, 2]
+        assert all(i in DOMAIN_IDS for i in ids)
+        holders[0].kill()
+        holders[0].wait(10)
+        freed = _claim_in_child(tmp_path, 0)
+        assert int(freed.communicate(timeout=30)[0]) == ids[0]
+    finally:
+        for p in holders:
+            p.kill()
+            p.wait(10)
+        release_domain_id(tmp_path)
+    again = _claim_in_child(tmp_path, start)
+    assert int(again.communicate(timeout=30)[0]) == 101  # released
 
 
 def test_user_choices_are_kept():
