@@ -275,7 +275,10 @@ PLANNER_CASES = [
 ]
 
 
-@pytest.fixture(scope="module")
+# Class-scoped node fixtures: each node is stopped before the next table starts, so no
+# node sees another's latched (transient local) output: a planner left running would hand
+# the sim bridge its trajectories of earlier cases, refused as STALE.
+@pytest.fixture(scope="class")
 def planner(tmp_path_factory):
     log = tmp_path_factory.mktemp("planner") / "planner.log"
     node = NodeProcess("planner", ["-p", f"pending_timeout:={PENDING_TIMEOUT}"], log)
@@ -291,20 +294,21 @@ def planner(tmp_path_factory):
     assert node.stop() == 0, node.log()
 
 
-@pytest.mark.parametrize("case", PLANNER_CASES, ids=lambda c: c.name)
-def test_planner_input(planner, case):
-    d, ep = planner, _episode("plan")
-    d.start_case()
-    episode, step = case.act(d, ep)
-    if case.code is None:  # accepted: planned (NONE means a trajectory went out)
-        d.status(episode, step, PlanStatus.NONE)
-    else:
-        before = d.trajectories()
-        status = d.status(episode, step, case.code)
-        assert status.error_msg.startswith(f"{case.check.name}: "), status.error_msg
-        assert d.trajectories() == before  # nothing planned for it
-    # The planner goes on: a good step of a fresh episode is planned.
-    d.planned(_episode("plan-after"), 0)
+class TestPlanner:
+    @pytest.mark.parametrize("case", PLANNER_CASES, ids=lambda c: c.name)
+    def test_planner_input(self, planner, case):
+        d, ep = planner, _episode("plan")
+        d.start_case()
+        episode, step = case.act(d, ep)
+        if case.code is None:  # accepted: planned (NONE means a trajectory went out)
+            d.status(episode, step, PlanStatus.NONE)
+        else:
+            before = d.trajectories()
+            status = d.status(episode, step, case.code)
+            assert status.error_msg.startswith(f"{case.check.name}: "), status.error_msg
+            assert d.trajectories() == before  # nothing planned for it
+        # The planner goes on: a good step of a fresh episode is planned.
+        d.planned(_episode("plan-after"), 0)
 
 
 # --- sim bridge -------------------------------------------------------------------------
@@ -439,7 +443,7 @@ SIM_CASES = [
 ]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="class")
 def sim(tmp_path_factory):
     log = tmp_path_factory.mktemp("sim") / "sim_bridge.log"
     node = NodeProcess("sim_bridge", ["-p", "image_size:=64", "-p", "cameras:=[front]",
@@ -454,33 +458,34 @@ def sim(tmp_path_factory):
     assert node.stop() == 0, node.log()
 
 
-@pytest.mark.parametrize(("name", "check", "make"), SIM_CASES, ids=[c[0] for c in SIM_CASES])
-def test_sim_trajectory(sim, name, check, make):
-    episode, obs = sim.reset()
-    start = _arms(obs)
-    sim.traj.publish(make(start))
-    if check is None:  # accepted: executed, the episode moves on
-        sim.observation(episode, 1)
-        return
+class TestSimBridge:
+    @pytest.mark.parametrize(("name", "check", "make"), SIM_CASES, ids=[c[0] for c in SIM_CASES])
+    def test_sim_trajectory(self, sim, name, check, make):
+        episode, obs = sim.reset()
+        start = _arms(obs)
+        sim.traj.publish(make(start))
+        if check is None:  # accepted: executed, the episode moves on
+            sim.observation(episode, 1)
+            return
 
-    def refused() -> list[EpisodeStatus]:
-        return [s for s in sim.statuses(episode)
-                if s.error_code == EpisodeStatus.INVALID_TRAJECTORY]
-    wait_until(lambda: bool(refused()), TIMEOUT, f"INVALID_TRAJECTORY for {name}")
-    status = refused()[0]
-    assert status.error_msg.startswith(f"{check.name}: "), status.error_msg
-    assert (status.state, status.step) == (EpisodeStatus.STATE_RUNNING, 0)
-    # Nothing moved: a trajectory from the same start is still consistent, and runs.
-    sim.traj.publish(_good(start))
-    nxt = sim.observation(episode, 1)
-    np.testing.assert_allclose(_arms(nxt)[0], start[0] + 0.1, atol=0.02)
+        def refused() -> list[EpisodeStatus]:
+            return [s for s in sim.statuses(episode)
+                    if s.error_code == EpisodeStatus.INVALID_TRAJECTORY]
+        wait_until(lambda: bool(refused()), TIMEOUT, f"INVALID_TRAJECTORY for {name}")
+        status = refused()[0]
+        assert status.error_msg.startswith(f"{check.name}: "), status.error_msg
+        assert (status.state, status.step) == (EpisodeStatus.STATE_RUNNING, 0)
+        # Nothing moved: a trajectory from the same start is still consistent, and runs.
+        sim.traj.publish(_good(start))
+        nxt = sim.observation(episode, 1)
+        np.testing.assert_allclose(_arms(nxt)[0], start[0] + 0.1, atol=0.02)
 
 
 # --- policy -----------------------------------------------------------------------------
 POLICY_CAMERAS = ("front", "left_shoulder", "right_shoulder")
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="class")
 def policy(tmp_path_factory):
     cfg = PolicyConfig(
         vision=VisionConfig(cameras=POLICY_CAMERAS, image_size=64, backbone_channels=16,
@@ -566,29 +571,30 @@ def _policy_status(probe: TopicProbe, episode: str, step: int, mark: int) -> Pol
     return found()[0]
 
 
-@pytest.mark.parametrize(("name", "code", "check", "change"), POLICY_CASES,
-                         ids=[c[0] for c in POLICY_CASES])
-def test_policy_observation(policy, name, code, check, change):
-    probe, pub = policy
-    ep = _episode("pol")
-    msg = _policy_observation(ep, 0)
-    change(msg)
-    keyposes = len(probe.messages(topics.KEYPOSE))
-    mark = len(probe.messages(topics.POLICY_STATUS))
-    pub.publish(msg)
-    status = _policy_status(probe, msg.episode_id, 0, mark)
-    if code is None:
+class TestPolicy:
+    @pytest.mark.parametrize(("name", "code", "check", "change"), POLICY_CASES,
+                             ids=[c[0] for c in POLICY_CASES])
+    def test_policy_observation(self, policy, name, code, check, change):
+        probe, pub = policy
+        ep = _episode("pol")
+        msg = _policy_observation(ep, 0)
+        change(msg)
+        keyposes = len(probe.messages(topics.KEYPOSE))
+        mark = len(probe.messages(topics.POLICY_STATUS))
+        pub.publish(msg)
+        status = _policy_status(probe, msg.episode_id, 0, mark)
+        if code is None:
+            assert status.error_code == PolicyStatus.NONE, status.error_msg
+            wait_until(lambda: len(probe.messages(topics.KEYPOSE)) > keyposes, TIMEOUT, "keypose")
+            return
+        assert status.error_code == code, status.error_msg
+        assert status.error_msg.startswith(f"{check.name}: "), status.error_msg
+        # The next step of the episode is served.
+        pub.publish(_policy_observation(ep, 1))
+        status = _policy_status(probe, ep, 1, mark)
         assert status.error_code == PolicyStatus.NONE, status.error_msg
         wait_until(lambda: len(probe.messages(topics.KEYPOSE)) > keyposes, TIMEOUT, "keypose")
-        return
-    assert status.error_code == code, status.error_msg
-    assert status.error_msg.startswith(f"{check.name}: "), status.error_msg
-    # The next step of the episode is served.
-    pub.publish(_policy_observation(ep, 1))
-    status = _policy_status(probe, ep, 1, mark)
-    assert status.error_code == PolicyStatus.NONE, status.error_msg
-    wait_until(lambda: len(probe.messages(topics.KEYPOSE)) > keyposes, TIMEOUT, "keypose")
-    assert not [k for k in probe.messages(topics.KEYPOSE) if k.episode_id == ""]
+        assert not [k for k in probe.messages(topics.KEYPOSE) if k.episode_id == ""]
 
 
 def test_the_tables_cover_at_least_twenty_malformed_inputs():
