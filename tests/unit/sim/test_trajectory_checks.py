@@ -119,8 +119,8 @@ def test_joint_order_is_free_names_map_the_columns():
 
 
 @pytest.mark.parametrize(("change", "code"), [
-    (dict(joint_names=ARM[:13] + ["elbow"]), TrajectoryErrorCode.BAD_JOINT_NAMES),
-    (dict(joint_names=ARM[:13] + [ARM[0]]), TrajectoryErrorCode.BAD_JOINT_NAMES),
+    (dict(joint_names=[*ARM[:13], "elbow"]), TrajectoryErrorCode.BAD_JOINT_NAMES),
+    (dict(joint_names=[*ARM[:13], ARM[0]]), TrajectoryErrorCode.BAD_JOINT_NAMES),
     (dict(times=np.array([0.0, 1.0, 1.0])), TrajectoryErrorCode.BAD_TIMES),
     (dict(times=np.array([0.0, 2.0, 1.0])), TrajectoryErrorCode.BAD_TIMES),
     (dict(times=np.array([-1.0, 1.0, 2.0])), TrajectoryErrorCode.BAD_TIMES),
