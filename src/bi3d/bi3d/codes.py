@@ -13,10 +13,11 @@ other, and no one learns *why* something failed by parsing text: the text is for
 - ``InputCheck``: which input check refused a message (planner, policy); in no message
 - ``TrajectoryErrorCode``: which check of the sim's refused a trajectory; in no message
 
-``InputCheck`` and ``TrajectoryErrorCode`` name the *check* behind a coarse message code (INVALID_INPUT, BAD_OBSERVATION,
-INVALID_TRAJECTORY) without a message change: a ``Rejection`` publishes the coarse code as
-the status code and starts the text with the check's name (``"STALE_STEP: ..."``), so a
-person reads which check and why, and code acts on the status code alone.
+``InputCheck`` and ``TrajectoryErrorCode`` name the *check* behind a coarse message code
+(INVALID_INPUT, BAD_OBSERVATION, INVALID_TRAJECTORY) without a message change: a
+``Rejection`` publishes the coarse code as the status code and starts the text with the
+check's name (``"STALE_STEP: ..."``), so a person reads which check and why, and code acts
+on the status code alone.
 
 A ``Failure`` is one failed episode's cause as a value: the ``Stage`` that failed, the code
 as that stage's enum, and the human text.
