@@ -64,3 +64,15 @@ def test_evaluate_runs_the_protocols_evaluation_episodes():
         (e.task, e.variation, e.seed) for e in PERACT2.episodes(Split.EVAL_SEEN, ["push_box"])]
     plain = evaluate.parse_args(["--tasks", "push_box", "--episodes", "2", "--out", "x"])
     assert evaluate.episodes_to_run(plain) == [("push_box", 0, 100_000), ("push_box", 0, 100_001)]
+
+
+def test_view_options_reach_the_simulator(tmp_path):
+    args = generate_demos.parse_args(["--tasks", "lift_ball", "--episodes", "1", "--out",
+                                      str(tmp_path), "--arm-visual-face-fraction", "1.0",
+                                      "--no-static-background"])
+    assert args.arm_visual_face_fraction == 1.0 and not args.static_background
+    job = generate_demos.DemoJob("lift_ball", 0, 0, 64, str(tmp_path), 1.0, False)
+    config = job.scene_config()
+    assert config.arm_visual_face_fraction == 1.0 and not config.cameras.static_background
+    with pytest.raises(SystemExit):
+        generate_demos.parse_args(["--out", str(tmp_path), "--arm-visual-face-fraction", "0"])

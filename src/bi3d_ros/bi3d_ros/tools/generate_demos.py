@@ -20,12 +20,13 @@ import argparse
 import os
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tqdm import tqdm
 
 from bi3d.eval.parallel import Engine, ParallelConfig, run_parallel
+from bi3d.sim.config import DEFAULT_ARM_VISUAL_FACE_FRACTION
 from bi3d.sim.tasks import TASKS, make_task
 from bi3d.types import JointStateData
 
@@ -39,6 +40,18 @@ class DemoJob:
     seed: int
     image_size: int
     out_dir: str
+    # How the views are rendered (bi3d.sim.config): the defaults, or the original Panda
+    # meshes in one pass per camera (1.0, False) to compare a policy on both.
+    arm_visual_face_fraction: float = DEFAULT_ARM_VISUAL_FACE_FRACTION
+    static_background: bool = True
+
+    def scene_config(self):
+        from bi3d.sim.config import CameraConfig, SceneConfig
+
+        return SceneConfig(
+            cameras=CameraConfig(image_size=self.image_size,
+                                 static_background=self.static_background),
+            arm_visual_face_fraction=self.arm_visual_face_fraction)
 
 
 @dataclass(frozen=True)
@@ -53,13 +66,18 @@ class DemoOutcome:
 _SIM = None  # one simulator per worker process, reused across its episodes
 
 
-def _sim(image_size: int):
-    global _SIM
-    from bi3d.sim.config import CameraConfig, SceneConfig
+_SIM_CONFIG = None  # the SceneConfig _SIM was built with
+
+
+def _sim(job: DemoJob):
+    global _SIM, _SIM_CONFIG
     from bi3d.sim.env import BimanualSim
 
-    if _SIM is None or _SIM.cameras.config.image_size != image_size:
-        _SIM = BimanualSim(SceneConfig(cameras=CameraConfig(image_size=image_size)))
+    config = job.scene_config()
+    if _SIM is None or config != _SIM_CONFIG:
+        if _SIM is not None:
+            _SIM.close()
+        _SIM, _SIM_CONFIG = BimanualSim(config), config
     return _SIM
 
 
@@ -72,7 +90,7 @@ def record_demo(job: DemoJob) -> DemoOutcome:
     from bi3d import robot
     from bi3d_ros.demo_bags import DemoRecording, write_demo_bag
 
-    sim = _sim(job.image_size)
+    sim = _sim(job)
     episode_id = bag_name(job.task, job.variation, job.seed)
     observations = []
 
@@ -135,6 +153,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--variation", type=int, default=None,
                         help="fix the variation (default: seed %% number of variations)")
     parser.add_argument("--image-size", type=int, default=128, choices=(64, 128, 256))
+    parser.add_argument("--arm-visual-face-fraction", type=float,
+                        default=DEFAULT_ARM_VISUAL_FACE_FRACTION,
+                        help="share of the Panda visual mesh faces rendered (1.0: the "
+                        "original meshes)")
+    parser.add_argument("--no-static-background", dest="static_background",
+                        action="store_false",
+                        help="render the floor and table with the scene in every view")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="episodes at once")
     parser.add_argument("--engine", default=Engine.PROCESSES.value,
@@ -148,6 +173,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("--protocol fixes seeds and variations: drop --seed-start/--variation")
     if args.episodes is not None and args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    if not 0.0 < args.arm_visual_face_fraction <= 1.0:
+        parser.error("--arm-visual-face-fraction must be in (0, 1]")
     try:
         args.parallel = ParallelConfig(args.workers, Engine(args.engine), args.ray_address)
     except ValueError as err:
@@ -168,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         jobs = make_jobs(args.tasks or sorted(TASKS), args.episodes or 10, args.seed_start,
                          args.variation, args.image_size, args.out)
+    jobs = [replace(j, arm_visual_face_fraction=args.arm_visual_face_fraction,
+                    static_background=args.static_background) for j in jobs]
     tasks = sorted({j.task for j in jobs})
     existing = []
     for j in jobs:
