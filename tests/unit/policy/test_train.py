@@ -105,3 +105,43 @@ def test_cli_help():
         check=True,
     )
     assert "--bags" in out.stdout and "torchrun" in out.stdout
+
+
+def test_se3_augmentation_trains_over_widened_bounds(tiny_samples, tmp_path):
+    plain = Bi3DPolicy(tiny_config())
+    train(plain, tiny_samples, None, iterations=2, progress=False)
+    cfg = tiny_config()
+    cfg.training.se3_translation, cfg.training.se3_yaw_deg = (0.125, 0.125, 0.125), 45.0
+    augmented = Bi3DPolicy(cfg)
+    hist = train(augmented, tiny_samples, None, iterations=2, progress=False)
+    assert all(torch.isfinite(torch.tensor(hist["loss"])))
+    lo, hi = plain.model.pos_bounds[:, 0], plain.model.pos_bounds[:, 1]
+    lo2, hi2 = augmented.model.pos_bounds[:, 0], augmented.model.pos_bounds[:, 1]
+    assert bool((lo2 <= lo - 0.125 + 1e-6).all() and (hi2 >= hi + 0.125 - 1e-6).all())
+    args = ["--synthetic", "2", "--out", str(tmp_path / "cli"), "--iterations", "1",
+            "--se3-translation", "0.1", "0.1", "0.05", "--se3-yaw", "30"]
+    main(args)
+    loaded = Bi3DPolicy.load(tmp_path / "cli" / "checkpoint_last.pt")
+    assert loaded.cfg.training.se3_translation == (0.1, 0.1, 0.05)
+    assert loaded.cfg.training.se3_yaw_deg == 30.0
+
+
+def test_task_balanced_sampling_draws_each_task_alike():
+    from collections import Counter
+
+    from bi3d.policy.train import draw_indices
+
+    class _Tasks:  # a stand-in for KeyposeDataset: only its per-sample task list is read
+        tasks = ["lift_ball"] * 90 + ["push_box"] * 10
+
+        def __len__(self) -> int:
+            return len(self.tasks)
+
+    ds = _Tasks()
+    gen = torch.Generator().manual_seed(0)
+    balanced = Counter(ds.tasks[i] for i in draw_indices(ds, 4000, "task_balanced", gen))
+    uniform = Counter(ds.tasks[i] for i in draw_indices(ds, 4000, "uniform", gen))
+    assert abs(balanced["push_box"] / 4000 - 0.5) < 0.05
+    assert abs(uniform["push_box"] / 4000 - 0.1) < 0.03
+    picked = set(draw_indices(ds, 4000, "task_balanced", gen))
+    assert picked == set(range(100))  # every sample of every task can be drawn

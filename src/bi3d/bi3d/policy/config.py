@@ -8,10 +8,14 @@ Python types only (no eval, no pickled classes), which is what checkpoints store
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bi3d.types import CAMERA_NAMES
+
+if TYPE_CHECKING:  # augment needs torch; the config is read without it
+    from bi3d.policy.augment import SE3Range
 
 
 class ConfigError(ValueError):
@@ -189,9 +193,36 @@ class TrainingConfig:
     log_every: int = 50
     seed: int = 0
     bound_margin: float = 0.05  # m added around the training set's keypose bounds
+    # SE(3) augmentation (bi3d.policy.augment): scene, proprio and targets moved together
+    # by a translation in [-t, t] m per axis and a yaw in [-se3_yaw_deg, se3_yaw_deg] about
+    # a vertical axis through se3_center (world x, y m). PerAct: (0.125,) * 3 and 45. Off
+    # (zeros) by default.
+    se3_translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    se3_yaw_deg: float = 0.0
+    se3_center: tuple[float, float] = (0.475, 0.0)  # the benchmark workspace's centre
+    # "uniform": every sample alike (a task with more keyposes per demo weighs more);
+    # "task_balanced": a task uniformly, then one of its samples (multi-task training).
+    sampling: str = "uniform"
+
+    @property
+    def se3_range(self) -> SE3Range:
+        from bi3d.policy.augment import SE3Range
+
+        return SE3Range(self.se3_translation, math.radians(self.se3_yaw_deg), self.se3_center)
 
     def __post_init__(self) -> None:
         self.augment_scale = tuple(float(v) for v in self.augment_scale)
+        self.se3_translation = tuple(float(v) for v in self.se3_translation)
+        self.se3_center = tuple(float(v) for v in self.se3_center)
+        _check(len(self.se3_translation) == 3
+               and all(0 <= t <= 0.5 for t in self.se3_translation),
+               f"training.se3_translation={self.se3_translation}: give 3 ranges in m, "
+               "0..0.5 each (PerAct: 0.125)")
+        _check(0 <= self.se3_yaw_deg <= 180,
+               f"training.se3_yaw_deg={self.se3_yaw_deg}: give 0..180 (PerAct: 45)")
+        _check(len(self.se3_center) == 2, "training.se3_center: give (x, y) in m")
+        _check(self.sampling in ("uniform", "task_balanced"),
+               f"training.sampling={self.sampling!r}: choose 'uniform' or 'task_balanced'")
         _check(self.batch_size >= 1, "training.batch_size must be >= 1")
         _check(self.lr > 0, "training.lr must be > 0 (paper: 1e-4)")
         _check(

@@ -11,6 +11,7 @@ from torch import Tensor
 
 from bi3d.codes import PolicyErrorCode
 from bi3d.geometry import rotation_6d_to_quaternion
+from bi3d.policy.augment import widened_bounds
 from bi3d.policy.batching import collate, observation_tensors, to_device
 from bi3d.policy.config import PolicyConfig
 from bi3d.policy.dataset import KeyposeDataset, Sample
@@ -63,6 +64,8 @@ class Bi3DPolicy(Policy):
         """Set the per-arm workspace bounds from the training set; returns them (A, 2, 3)."""
         ds = data if isinstance(data, KeyposeDataset) else self.make_dataset(data)
         bounds = ds.position_bounds(self.cfg.training.bound_margin)
+        # SE(3) augmentation moves targets beyond the demos' box: normalise over its reach.
+        bounds = widened_bounds(bounds, self.cfg.training.se3_range)
         self.model.set_stats(bounds.to(self.device))
         return bounds
 

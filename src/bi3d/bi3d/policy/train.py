@@ -29,6 +29,7 @@ import torch
 import torch.distributed as dist
 
 from bi3d.data.demos import load_demo_samples
+from bi3d.policy.augment import apply_motions, sample_motions
 from bi3d.policy.config import PolicyConfig, preset
 from bi3d.policy.dataset import KeyposeDataset, Sample
 from bi3d.policy.policy import Bi3DPolicy
@@ -75,6 +76,22 @@ def save_loss_curve(history: dict[str, list[float]], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def draw_indices(ds: KeyposeDataset, batch_size: int, sampling: str,
+                 gen: torch.Generator) -> list[int]:
+    """A batch's sample indices: uniform over samples, or a task uniformly and then one of
+    its samples (``task_balanced``: tasks with long demos do not crowd out the others)."""
+    if sampling == "uniform":
+        return torch.randint(0, len(ds), (batch_size,), generator=gen).tolist()
+    by_task: dict[str, list[int]] = {}
+    for i, task in enumerate(ds.tasks):
+        by_task.setdefault(task, []).append(i)
+    groups = [by_task[t] for t in sorted(by_task)]
+    tasks = torch.randint(0, len(groups), (batch_size,), generator=gen).tolist()
+    picks = torch.rand(batch_size, generator=gen).tolist()
+    return [groups[t][min(int(u * len(groups[t])), len(groups[t]) - 1)]
+            for t, u in zip(tasks, picks, strict=True)]
 
 
 def train(
@@ -134,16 +151,19 @@ def train(
         bar = tqdm(total=iterations, initial=start, desc="train", dynamic_ncols=True)
     window: dict[str, list[float]] = {k: [] for k in LOSS_KEYS}
     lo, hi = tc.augment_scale
+    se3 = tc.se3_range
     model.train()
     for it in range(start, iterations):
         if tc.lr_schedule == "cosine":
             for group in opt.param_groups:
                 group["lr"] = 0.5 * tc.lr * (1 + math.cos(math.pi * it / iterations))
-        idx = torch.randint(0, len(ds), (tc.batch_size,), generator=gen).tolist()
+        idx = draw_indices(ds, tc.batch_size, tc.sampling, gen)
         batch = policy.collate([ds[i] for i in idx])
         aug = torch.rand(tc.batch_size, generator=gen) < tc.augment_prob
         scales = lo + (hi - lo) * torch.rand(tc.batch_size, generator=gen)
         batch["augment_scales"] = [float(s) if a else 1.0 for s, a in zip(scales, aug, strict=True)]
+        if se3.enabled:  # drawn only when on, so runs without it keep their random stream
+            batch = apply_motions(batch, sample_motions(tc.batch_size, se3, gen))
         losses = ddp_model(batch)
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
@@ -203,6 +223,11 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
     p.add_argument("--language", choices=["minilm", "hash"])
     p.add_argument("--checkpoint-every", type=int)
+    p.add_argument("--se3-translation", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="SE(3) augmentation: translation range per axis, m (PerAct 0.125)")
+    p.add_argument("--se3-yaw", type=float, help="SE(3) augmentation: yaw range, deg (PerAct 45)")
+    p.add_argument("--sampling", choices=["uniform", "task_balanced"],
+                   help="batch sampling over samples, or over tasks first")
     p.add_argument("--seed", type=int)
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint_last.pt")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
@@ -233,6 +258,12 @@ def _config_from_args(args: argparse.Namespace) -> PolicyConfig:
         di["prediction"] = args.prediction
     if args.lr_schedule:
         tr["lr_schedule"] = args.lr_schedule
+    if args.se3_translation is not None:
+        tr["se3_translation"] = list(args.se3_translation)
+    if args.se3_yaw is not None:
+        tr["se3_yaw_deg"] = args.se3_yaw
+    if args.sampling:
+        tr["sampling"] = args.sampling
     if args.backbone:
         cfg_dict["vision"]["backbone"] = args.backbone
     if args.language:
