@@ -145,3 +145,14 @@ def test_task_balanced_sampling_draws_each_task_alike():
     assert abs(uniform["push_box"] / 4000 - 0.1) < 0.03
     picked = set(draw_indices(ds, 4000, "task_balanced", gen))
     assert picked == set(range(100))  # every sample of every task can be drawn
+
+
+def test_keep_every_leaves_weights_only_checkpoints_for_curves(tiny_samples, tmp_path):
+    cfg = tiny_config()
+    cfg.training.checkpoint_every, cfg.training.keep_every = 2, 2
+    train(Bi3DPolicy(cfg), tiny_samples, tmp_path, iterations=4, progress=False)
+    kept = sorted(p.name for p in tmp_path.glob("checkpoint_0*.pt"))
+    assert kept == ["checkpoint_000002.pt", "checkpoint_000004.pt"]
+    early = torch.load(tmp_path / "checkpoint_000002.pt", weights_only=True)
+    assert early["extra"]["iteration"] == 2 and "optimizer" not in early["extra"]
+    assert Bi3DPolicy.load(tmp_path / "checkpoint_000002.pt").cfg.training.keep_every == 2

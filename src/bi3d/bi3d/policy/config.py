@@ -190,6 +190,9 @@ class TrainingConfig:
     augment_prob: float = 0.5
     grad_clip: float = 1.0
     checkpoint_every: int = 1000
+    # Every keep_every iterations also a weights-only checkpoint_<iteration>.pt (0: none),
+    # for learning curves; checkpoint_last.pt is overwritten each checkpoint_every.
+    keep_every: int = 0
     log_every: int = 50
     seed: int = 0
     bound_margin: float = 0.05  # m added around the training set's keypose bounds
@@ -237,6 +240,7 @@ class TrainingConfig:
         )
         _check(0 <= self.augment_prob <= 1, "training.augment_prob must be in [0, 1]")
         _check(self.checkpoint_every >= 1 and self.log_every >= 1, "intervals must be >= 1")
+        _check(self.keep_every >= 0, "training.keep_every must be >= 0 (0: keep none)")
         _check(self.bound_margin >= 0, "training.bound_margin must be >= 0 m")
 
 

@@ -190,6 +190,9 @@ def train(
             policy.save(out / "checkpoint_last.pt", extra)
             if history["iteration"]:
                 save_loss_curve(history, out / "loss_curve.png")
+        if out is not None and rank == 0 and tc.keep_every and step % tc.keep_every == 0:
+            policy.save(out / f"checkpoint_{step:06d}.pt",
+                        {**(checkpoint_extra or {}), "iteration": step})
     if bar is not None:
         bar.close()
     if world > 1:
@@ -223,6 +226,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
     p.add_argument("--language", choices=["minilm", "hash"])
     p.add_argument("--checkpoint-every", type=int)
+    p.add_argument("--keep-every", type=int,
+                   help="also keep checkpoint_<iteration>.pt every N iterations (curves)")
     p.add_argument("--se3-translation", type=float, nargs=3, metavar=("X", "Y", "Z"),
                    help="SE(3) augmentation: translation range per axis, m (PerAct 0.125)")
     p.add_argument("--se3-yaw", type=float, help="SE(3) augmentation: yaw range, deg (PerAct 45)")
@@ -246,6 +251,7 @@ def _config_from_args(args: argparse.Namespace) -> PolicyConfig:
         ("batch_size", "batch_size"),
         ("lr", "lr"),
         ("checkpoint_every", "checkpoint_every"),
+        ("keep_every", "keep_every"),
         ("seed", "seed"),
     ):
         if getattr(args, arg) is not None:
