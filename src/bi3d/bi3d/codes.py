@@ -12,6 +12,8 @@ other, and no one learns *why* something failed by parsing text: the text is for
 - ``RecordingCode``: whether the evaluator saw an episode recorded whole
 - ``InputCheck``: which input check refused a message (planner, policy); in no message
 - ``TrajectoryErrorCode``: which check of the sim's refused a trajectory; in no message
+- ``ParameterCheck``: why a node refused a parameter change; in no message (a
+  ``SetParametersResult`` carries a reason text only, which the member's name leads)
 
 ``InputCheck`` and ``TrajectoryErrorCode`` name the *check* behind a coarse message code
 (INVALID_INPUT, BAD_OBSERVATION, INVALID_TRAJECTORY) without a message change: a
@@ -146,11 +148,16 @@ class InputCheck(IntEnum):
     NO_STATE = 11  # no joint state or observation received yet
     DEPTH_OUT_OF_RANGE = 12  # depth outside the camera's near/far range (or non-finite)
     UNUSABLE = 13  # decodes, but not what the consumer needs (cameras missing, too small)
+    # The observation's task is not one the policy's checkpoint was trained on. A warning
+    # under code NONE (the keypose still goes out), a refusal under BAD_OBSERVATION when
+    # the policy node's ``strict_tasks`` is set.
+    UNTRAINED_TASK = 14
 
 
 class TrajectoryErrorCode(IntEnum):
     """Which check of ``bi3d.sim.execution`` (or the sim bridge) refused a trajectory; it
-    goes out as EpisodeStatus INVALID_TRAJECTORY with the member's name leading the text."""
+    goes out as EpisodeStatus INVALID_TRAJECTORY with the member's name leading the text
+    (ABORTED, a motion stopped part way, as EXECUTION_FAILED)."""
 
     OK = 0
     BAD_JOINT_NAMES = 1  # not the 14 arm joints once each (fingers optional), or unknown
@@ -164,6 +171,21 @@ class TrajectoryErrorCode(IntEnum):
     MALFORMED = 9  # the message itself does not decode (lengths, NaN, empty)
     NO_EPISODE = 10  # no episode is running
     STALE = 11  # stamped before the current observation: planned for an earlier step
+    ABORTED = 12  # stopped (or never started) because reset_episode began a new episode
+
+
+class ParameterCheck(IntEnum):
+    """Why a node refused a parameter change. ``SetParametersResult`` has no code field, so
+    the member's name leads its ``reason`` (``"BUSY_INFERRING: ..."``), as ``Rejection``
+    does for a status text; rclpy's own refusals (read-only, out of range, wrong type) come
+    before a node's callback and have no member here."""
+
+    NONE = 0
+    BUSY_INFERRING = 1  # an inference is running: the change would land mid-step
+    BUSY_LOADING = 2  # a checkpoint is being loaded; one reconfiguration at a time
+    MISSING_CHECKPOINT = 3  # the path is empty or no file is there
+    BAD_DEVICE = 4  # not a device name torch parses
+    DEVICE_UNAVAILABLE = 5  # a device this process cannot use (no CUDA, index too high)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bi3d.policy.interface import CheckpointError, load_checkpoint
+from bi3d.policy.interface import CheckpointError, load_checkpoint, recorded_tasks
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 1
     if args.tasks:
-        tasks = ckpt["extra"].get("tasks")
+        tasks = recorded_tasks(ckpt["extra"])
         if not tasks:
             print(
                 f"error: {args.checkpoint} does not record its training tasks; pass --tasks",

@@ -33,6 +33,10 @@ class Policy(ABC):
     """Observation in, next bimanual keypose out."""
 
     name: str = "policy"
+    # The tasks its checkpoint was trained on (the checkpoint's ``extra["tasks"]``), set
+    # by the loader; None when the checkpoint does not record them (then nothing can tell
+    # a trained task from an untrained one).
+    trained_tasks: tuple[str, ...] | None = None
 
     @abstractmethod
     def reset(self) -> None:
@@ -94,6 +98,12 @@ def load_checkpoint(path: str | Path, policy_name: str | None = None) -> dict[st
             f"{path} holds a {ckpt.get('policy')!r} policy, not {policy_name!r}", code=invalid
         )
     return ckpt
+
+
+def recorded_tasks(extra: dict[str, Any]) -> tuple[str, ...] | None:
+    """The training tasks a checkpoint's ``extra`` records, or None when it records none."""
+    tasks = extra.get("tasks")
+    return tuple(str(t) for t in tasks) if tasks else None
 
 
 def diff_dicts(a: dict, b: dict, prefix: str = "") -> list[str]:

@@ -19,6 +19,7 @@ from bi3d.policy.interface import (
     Policy,
     diff_dicts,
     load_checkpoint,
+    recorded_tasks,
     save_checkpoint,
 )
 from bi3d.policy.language import LanguageEncoder, make_language_encoder
@@ -166,5 +167,5 @@ class Bi3DPolicy(Policy):
         if cfg is None:
             cfg = PolicyConfig.from_dict(load_checkpoint(path, POLICY_NAME)["config"])
         policy = cls(cfg, device, language_encoder)
-        policy.load_weights(path)
+        policy.trained_tasks = recorded_tasks(policy.load_weights(path))
         return policy
