@@ -11,9 +11,12 @@ from collections import defaultdict
 from typing import Any
 
 import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
 
 from bi3d_ros import topics
@@ -56,15 +59,13 @@ class TopicProbe:
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise AssertionError(f"service {name} not available after {timeout} s")
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise AssertionError(f"service {name} did not answer in {timeout} s")
-                time.sleep(0.02)
-            return future.result()
+            return answer(client.call_async(request), name, timeout)
         finally:
             self.node.destroy_client(client)
+
+    def parameters(self, node_name: str, timeout: float = 30.0) -> ParameterClient:
+        """Clients of ``node_name``'s parameter services, created and discovered now."""
+        return ParameterClient(self, node_name, timeout)
 
     def messages(self, topic: str) -> list[Any]:
         with self._lock:
@@ -93,3 +94,46 @@ class TopicProbe:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self._thread.join(timeout=5)
+
+
+def answer(future: Any, name: str, timeout: float) -> Any:
+    """The result of a service call's ``future`` (the probe's executor thread completes it)."""
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"service {name} did not answer in {timeout} s")
+        time.sleep(0.02)
+    return future.result()
+
+
+class ParameterClient:
+    """get / set the parameters of one node over its parameter services. The clients stay
+    open, so a call made while the node is busy waits on the node, not on discovery."""
+
+    def __init__(self, probe: TopicProbe, node_name: str, timeout: float = 30.0) -> None:
+        self._node = probe.node
+        self.name = node_name if node_name.startswith("/") else f"{topics.NAMESPACE}/{node_name}"
+        self._get = self._node.create_client(GetParameters, f"{self.name}/get_parameters")
+        self._set = self._node.create_client(SetParameters, f"{self.name}/set_parameters")
+        for client in (self._get, self._set):
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"{client.srv_name} not available after {timeout} s")
+
+    def get(self, *names: str, timeout: float = 60.0) -> dict[str, Any]:
+        response = answer(self._get.call_async(GetParameters.Request(names=list(names))),
+                          f"{self.name}/get_parameters", timeout)
+        return {n: parameter_value_to_python(v)
+                for n, v in zip(names, response.values, strict=True)}
+
+    def set_async(self, **values: Any) -> Any:
+        """Send a set_parameters request; returns its future (``answer`` waits for it)."""
+        request = SetParameters.Request(
+            parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()])
+        return self._set.call_async(request)
+
+    def set(self, timeout: float = 60.0, **values: Any) -> SetParametersResult:
+        """Set ``values`` (one parameter per call in practice); the node's result for the
+        first."""
+        results = answer(self.set_async(**values), f"{self.name}/set_parameters",
+                         timeout).results
+        return results[0]

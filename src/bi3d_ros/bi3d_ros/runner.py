@@ -9,21 +9,33 @@ from collections.abc import Callable
 from bi3d_ros.dds import apply_network_defaults
 
 
-def run_node(node_factory: Callable[[], object], args: list[str] | None = None) -> int:
+def run_node(node_factory: Callable[[], object], args: list[str] | None = None,
+             threads: int = 1) -> int:
     """Create the node from ``node_factory`` and spin it until Ctrl-C, SIGTERM or shutdown.
 
     ``node_factory`` may return an object with a ``close()`` method (called before the node
-    is destroyed) to release resources such as an open bag. Returns a process exit code.
+    is destroyed) to release resources such as an open bag. ``threads`` > 1 spins a
+    ``MultiThreadedExecutor`` with that many threads, for a node that puts its long work
+    (a trajectory, an inference, a plan) in a callback group of its own so that its
+    services, parameter services included (in the node's default group), answer meanwhile;
+    callbacks of one MutuallyExclusive group still run one at a time. Returns a process
+    exit code.
     """
     apply_network_defaults()  # before rclpy.init(): the RMW reads these when it starts
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import (
+        Executor,
+        ExternalShutdownException,
+        MultiThreadedExecutor,
+        SingleThreadedExecutor,
+    )
     from rclpy.node import Node
 
     rclpy.init(args=sys.argv if args is None else args)
     node: Node | None = None
-    executor = SingleThreadedExecutor()
+    executor: Executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
+                          else SingleThreadedExecutor())
     try:
         node = node_factory()
         executor.add_node(node)
