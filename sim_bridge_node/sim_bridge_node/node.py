@@ -5,12 +5,23 @@ info and joint states) whenever the arms are at rest; executes each ``JointTraje
 (arms and grippers) and then publishes the next observation; reports the episode on
 ``episode_status``. Glue only: the simulator is ``bi3d.sim.env.BimanualSim`` and the
 episode bookkeeping ``bi3d.eval.episode.Episode``.
+
+Threads: the topic callbacks and the step timer share one MutuallyExclusive group (they run
+one at a time, as on a single-threaded executor), ``reset_episode`` has a group of its own
+and the parameter services stay in the default group, on a MultiThreadedExecutor, so a
+reset and the parameter services answer while a trajectory executes. A reset that comes
+mid-motion stops it at the next control frame (the old episode ends EXECUTION_FAILED /
+ABORTED) and then builds the new one. ``_sim_lock`` gives the simulator to one callback at
+a time; ``_state_lock`` guards the episode and what is published about it.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -33,8 +44,8 @@ from bi3d.sim.execution import (
     execute_trajectory,
     request_problem,
 )
-from bi3d.sim.tasks import TASKS
-from bi3d.types import CAMERA_NAMES
+from bi3d.sim.tasks import TASKS, reset_problem
+from bi3d.types import CAMERA_NAMES, JointTrajectoryData
 from bi3d_msgs.msg import EpisodeStatus, Observation, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import conversions as conv
@@ -43,6 +54,12 @@ from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
 JOINT_STATE_EVERY = 4  # control frames (60 Hz) between joint_states during motion: 15 Hz
+# Executor threads: the topic callbacks, reset_episode, the parameter services, one spare.
+EXECUTOR_THREADS = 4
+
+
+class _SupersededError(Exception):
+    """A reset began a new episode while a trajectory of the old one was to run or running."""
 
 
 class SimBridgeNode(Node):
@@ -77,6 +94,15 @@ class SimBridgeNode(Node):
             image_size=image_size, names=cameras, renderer=renderer)))
         self._episode = Episode(step_limit=step_limit)
         self._resets = 0
+        self._sim_lock = threading.Lock()  # the simulator: one user at a time
+        self._state_lock = threading.RLock()  # the episode and its bookkeeping, statuses
+        # +1 per accepted reset (under _state_lock); a trajectory started under an older
+        # value stops at its next frame, so the reset gets the simulator within a frame.
+        self._generation = 0
+        self._stop_reason = ""  # why the last raise of _generation stops a trajectory
+        # Topic callbacks and the timer: one at a time, as before; reset apart from them.
+        self._work = MutuallyExclusiveCallbackGroup()
+        reset_group = MutuallyExclusiveCallbackGroup()
 
         self._obs_pub = self.create_publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
         self._joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, qos.SENSOR)
@@ -90,17 +116,18 @@ class SimBridgeNode(Node):
             )
             for name in cameras
         }
-        self.create_service(ResetEpisode, topics.RESET_EPISODE, self._on_reset)
+        self.create_service(ResetEpisode, topics.RESET_EPISODE, self._on_reset,
+                            callback_group=reset_group)
         self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_trajectory,
-                                 qos.COMMAND)
+                                 qos.COMMAND, callback_group=self._work)
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self._on_plan_status,
-                                 qos.STATUS)
+                                 qos.STATUS, callback_group=self._work)
         self.create_subscription(PolicyStatus, topics.POLICY_STATUS, self._on_policy_status,
-                                 qos.STATUS)
+                                 qos.STATUS, callback_group=self._work)
         self._frames = 0
         self._waiting_since: float | None = None  # monotonic time of the last observation
         self._observed_at = 0  # ROS time (ns) the current observation went out
-        self.create_timer(1.0, self._check_step_timeout)
+        self.create_timer(1.0, self._check_step_timeout, callback_group=self._work)
         self._render_time = self._execute_time = 0.0
         self._publish_status(EpisodeErrorCode.NONE, "idle: call reset_episode")
         self.get_logger().info(f"sim bridge ready: {len(self._tasks)} tasks, {image_size} px")
@@ -148,29 +175,43 @@ class SimBridgeNode(Node):
     # --- requests -----------------------------------------------------------------
     def _on_reset(self, request: ResetEpisode.Request,
                   response: ResetEpisode.Response) -> ResetEpisode.Response:
-        if request.task not in self._tasks:
-            response.success = False
-            response.message = (f"unknown task {request.task!r}; this bridge serves "
-                                f"{self._tasks}")
-            self._publish_status(EpisodeErrorCode.UNKNOWN_TASK, response.message)
+        problem = reset_problem(request.task, request.variation, self._tasks)
+        if problem is not None:  # judged before anything stops: the running episode goes on
+            response.success, response.message = False, problem
+            with self._state_lock:
+                self._publish_status(EpisodeErrorCode.UNKNOWN_TASK, problem)
             return response
         seed = request.seed or self._default_seed
-        try:
-            instruction = self._sim.reset(request.task, request.variation, seed)
-        except ValueError as err:  # unknown variation: the text names the valid range
-            response.success, response.message = False, str(err)
-            self._publish_status(EpisodeErrorCode.UNKNOWN_TASK, str(err))
-            return response
-        self._resets += 1
-        self._episode.start(request.task, request.variation, seed, instruction, self._resets)
+        self._supersede("reset_episode started a new episode")
+        with self._sim_lock:
+            try:
+                instruction = self._sim.reset(request.task, request.variation, seed)
+            except ValueError as err:  # what reset_problem did not foresee
+                response.success, response.message = False, str(err)
+                with self._state_lock:
+                    self._publish_status(EpisodeErrorCode.UNKNOWN_TASK, str(err))
+                return response
+            with self._state_lock:
+                self._resets += 1
+                self._episode.start(request.task, request.variation, seed, instruction,
+                                    self._resets)
+                self._execute_time = 0.0
+                episode_id = self._episode.episode_id
+            self.get_logger().info(f"episode {episode_id}: {instruction!r}")
+            obs = self._render_observation()
+            with self._state_lock:
+                self._publish_status(EpisodeErrorCode.NONE, "running")
+                self._publish_observation(obs)
         response.success, response.message = True, "ok"
-        response.episode_id, response.instruction = self._episode.episode_id, instruction
-        self.get_logger().info(f"episode {self._episode.episode_id}: {instruction!r}")
-        self._execute_time = 0.0
-        obs = self._render_observation()
-        self._publish_status(EpisodeErrorCode.NONE, "running")
-        self._publish_observation(obs)
+        response.episode_id, response.instruction = episode_id, instruction
         return response
+
+    def _supersede(self, reason: str) -> None:
+        """Stop a trajectory in motion at its next frame (the episode it serves ends with
+        ``reason``), so that the caller gets the simulator within a frame."""
+        with self._state_lock:
+            self._generation += 1
+            self._stop_reason = reason
 
     def _refuse_trajectory(self, err: TrajectoryError) -> None:
         """INVALID_TRAJECTORY, the check's name leading the text. Nothing moved: the
@@ -180,55 +221,104 @@ class SimBridgeNode(Node):
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-        problem = request_problem(self._episode.running, stamp, self._observed_at)
-        if problem is not None:
-            self._refuse_trajectory(problem)
-            return
+        with self._state_lock:
+            problem = request_problem(self._episode.running, stamp, self._observed_at)
+            if problem is not None:
+                self._refuse_trajectory(problem)
+                return
+            generation = self._generation
         started = time.perf_counter()
         try:
             traj = conv.trajectory_from_msg(msg, strict=False)  # the checks are the sim's
         except conv.MessageError as err:
-            self._refuse_trajectory(TrajectoryError(TrajectoryErrorCode.MALFORMED, str(err)))
+            with self._state_lock:
+                self._refuse_trajectory(
+                    TrajectoryError(TrajectoryErrorCode.MALFORMED, str(err)))
             return
         try:
-            execute_trajectory(self._sim.scene, traj, self._on_frame, self._start_tolerance)
-            self._execute_time = time.perf_counter() - started
+            with self._sim_lock:
+                self._execute(traj, generation, started)
+        except RCLError:
+            if self.context.ok():
+                raise
+            # Ctrl-C: rclpy invalidated the context under the motion; close() ends it.
+
+    def _execute(self, traj: JointTrajectoryData, generation: int, started: float) -> None:
+        """Run ``traj`` and publish what follows; ``_sim_lock`` is held. The episode cannot
+        change meanwhile: only a reset starts one, and it waits for the lock (it can only
+        raise ``_generation``, which stops the motion at its next frame)."""
+        frames = 0
+
+        def on_frame() -> None:
+            nonlocal frames
+            frames += 1
+            if self._generation != generation:
+                raise _SupersededError
+            self._on_frame()
+        try:
+            if self._generation != generation:
+                raise _SupersededError
+            execute_trajectory(self._sim.scene, traj, on_frame, self._start_tolerance)
+            if self._generation != generation:
+                raise _SupersededError
         except TrajectoryError as err:
-            self._refuse_trajectory(err)
+            with self._state_lock:
+                self._refuse_trajectory(err)
             return
-        state = self._episode.advance(self._sim.success())
-        if state == EpisodeState.RUNNING:
-            obs = self._render_observation()
-            self._publish_status(EpisodeErrorCode.NONE, "running")
-            self._publish_observation(obs)
-        elif state == EpisodeState.SUCCESS:
+        except _SupersededError:
+            self._abort_step(frames, float(traj.times[-1] - traj.times[0]))
+            return
+        with self._state_lock:
+            self._execute_time = time.perf_counter() - started
+            state = self._episode.advance(self._sim.success())
+            if state == EpisodeState.RUNNING:
+                obs = self._render_observation()
+                self._publish_status(EpisodeErrorCode.NONE, "running")
+                self._publish_observation(obs)
+            elif state == EpisodeState.SUCCESS:
+                self._publish_joint_state()
+                self._publish_status(EpisodeErrorCode.NONE, "task solved")
+            else:
+                self._publish_joint_state()
+                self._publish_status(EpisodeErrorCode.NONE,
+                                     f"step limit of {self._episode.step_limit} reached")
+
+    def _abort_step(self, frames: int, duration: float) -> None:
+        """End the episode whose trajectory a reset (or shutdown) stopped; ``_sim_lock`` is
+        held, so this status goes out before the new episode's first."""
+        dt = self._sim.scene.config.frame_dt
+        with self._state_lock:
+            ep = self._episode
+            text = (f"{TrajectoryErrorCode.ABORTED.name}: {self._stop_reason}; the trajectory "
+                    f"for step {ep.step} stopped after {frames} control frames "
+                    f"({frames * dt:.2f} s of its {duration:.2f} s)")
+            ep.fail(EpisodeErrorCode.EXECUTION_FAILED, text)
             self._publish_joint_state()
-            self._publish_status(EpisodeErrorCode.NONE, "task solved")
-        else:
-            self._publish_joint_state()
-            self._publish_status(EpisodeErrorCode.NONE,
-                                 f"step limit of {self._episode.step_limit} reached")
+            self._publish_status(EpisodeErrorCode.EXECUTION_FAILED, text)
 
     def _check_step_timeout(self) -> None:
-        if not self._episode.running or self._waiting_since is None:
-            return
-        waited = time.monotonic() - self._waiting_since
-        if waited > self._step_timeout:
-            text = (f"no valid trajectory {waited:.0f} s after observation {self._episode.step}"
-                    " (is the policy or planner running?)")
-            self._episode.fail(EpisodeErrorCode.STEP_TIMEOUT, text)
-            self._publish_status(self._episode.error_code, text)
+        with self._state_lock:
+            if not self._episode.running or self._waiting_since is None:
+                return
+            waited = time.monotonic() - self._waiting_since
+            if waited > self._step_timeout:
+                text = (f"no valid trajectory {waited:.0f} s after observation "
+                        f"{self._episode.step} (is the policy or planner running?)")
+                self._episode.fail(EpisodeErrorCode.STEP_TIMEOUT, text)
+                self._publish_status(self._episode.error_code, text)
 
     def _upstream_failure(self, code: PlanStatusCode | PolicyErrorCode, episode_id: str,
                           step: int, text: str) -> None:
-        ep = self._episode
-        if not ep.running or episode_id != ep.episode_id or step != ep.step:
-            return  # not about the step this episode is waiting on
-        # The episode keeps the upstream code; EpisodeStatus can only say UPSTREAM_FAILURE,
-        # and the evaluator reads the code from the failing stage's own status.
-        who = Stage.PLANNER if isinstance(code, PlanStatusCode) else Stage.POLICY
-        ep.fail(code, f"{who} failed: {text}")
-        self._publish_status(ep.error_code, ep.error)
+        with self._state_lock:
+            ep = self._episode
+            if not ep.running or episode_id != ep.episode_id or step != ep.step:
+                return  # not about the step this episode is waiting on
+            # The episode keeps the upstream code; EpisodeStatus can only say
+            # UPSTREAM_FAILURE, and the evaluator reads the code from the failing stage's
+            # own status.
+            who = Stage.PLANNER if isinstance(code, PlanStatusCode) else Stage.POLICY
+            ep.fail(code, f"{who} failed: {text}")
+            self._publish_status(ep.error_code, ep.error)
 
     def _on_plan_status(self, msg: PlanStatus) -> None:
         code = to_code(PlanStatusCode, msg.error_code)
@@ -241,11 +331,16 @@ class SimBridgeNode(Node):
             self._upstream_failure(code, msg.episode_id, msg.step, msg.error_msg)
 
     def close(self) -> None:
-        self._sim.close()
+        """Stop a trajectory in motion (its episode ends ABORTED), then the simulator: the
+        executor's threads do not stop by themselves, and a 2-minute trajectory would hold
+        the process that long after Ctrl-C."""
+        self._supersede("the sim bridge is shutting down")
+        with self._sim_lock:
+            self._sim.close()
 
 
 def main() -> int:
-    return run_node(SimBridgeNode)
+    return run_node(SimBridgeNode, threads=EXECUTOR_THREADS)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from bi3d.sim.tasks.base import Task
 from bi3d.sim.tasks.drawer import PutItemInDrawer
 from bi3d.sim.tasks.fridge import PutBottleInFridge
@@ -25,4 +27,15 @@ def make_task(name: str) -> Task:
     return TASKS[name]()
 
 
-__all__ = ["TASKS", "Task", "make_task"]
+def reset_problem(name: str, variation: int, served: Sequence[str]) -> str | None:
+    """Why a reset to (``name``, ``variation``) must be refused, or None, judged before the
+    scene is touched: a refused reset must not stop the episode that is running."""
+    if name not in served:
+        return f"unknown task {name!r}; this bridge serves {list(served)}"
+    count = TASKS[name].num_variations
+    if not 0 <= variation < count:
+        return f"task {name!r} has variations 0..{count - 1}, got {variation}"
+    return None
+
+
+__all__ = ["TASKS", "Task", "make_task", "reset_problem"]
