@@ -7,13 +7,21 @@ older one. Every input gets a status on ``plan_status`` (a refused observation, 
 duplicate, unframed or malformed keypose too; the check's name leads the text); a failure
 never sends a trajectory. With ``require_observation`` false and no observation yet, it
 plans from the latest ``joint_states`` sample (a planner without a sim bridge).
+
+Threads: the topic callbacks and the expiry timer share one MutuallyExclusive group (one at
+a time, as on a single-threaded executor, so ``PlanRequests`` needs no lock); the parameter
+services stay in the default group, on a MultiThreadedExecutor, so they answer while a plan
+runs. A planning parameter changed mid-plan takes effect from the next plan: the planner is
+rebuilt only while no plan holds it (``_planner_lock``).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -26,6 +34,9 @@ from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
 from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
+
+# Executor threads: the topic callbacks, the parameter services, one spare.
+EXECUTOR_THREADS = 3
 
 
 class PlannerNode(Node):
@@ -46,6 +57,10 @@ class PlannerNode(Node):
                              "and shortcutting", 0, 2**31 - 1, read_only=True),
         )
         self._planner = BimanualPlanner(self._config)
+        self._planner_config = self._config  # what self._planner was built with
+        # Held while a plan uses the planner and while it is rebuilt; self._config (the
+        # parameters' values) is swapped whole, so reading it needs no lock.
+        self._planner_lock = threading.Lock()
         self.add_on_set_parameters_callback(self._on_parameters)
         self._requests = PlanRequests(
             require_observation=declare_value(
@@ -56,14 +71,18 @@ class PlannerNode(Node):
                 self, "pending_timeout", PENDING_TIMEOUT,
                 "s a keypose waits for the observation it answers before UNOBSERVED",
                 0.1, 600.0, read_only=True))
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.SENSOR)
+        work = MutuallyExclusiveCallbackGroup()  # planning, and everything PlanRequests sees
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.SENSOR,
+                                 callback_group=work)
         self.create_subscription(Observation, topics.OBSERVATION, self._on_observation,
-                                 qos.OBSERVATION)
-        self.create_subscription(BimanualKeypose, topics.KEYPOSE, self._on_keypose, qos.COMMAND)
+                                 qos.OBSERVATION, callback_group=work)
+        self.create_subscription(BimanualKeypose, topics.KEYPOSE, self._on_keypose, qos.COMMAND,
+                                 callback_group=work)
         self._trajectory_pub = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
                                                      qos.COMMAND)
         self._status_pub = self.create_publisher(PlanStatus, topics.PLAN_STATUS, qos.STATUS)
-        self.create_timer(0.5, lambda: self._handle(self._requests.expire(self._now())))
+        self.create_timer(0.5, lambda: self._handle(self._requests.expire(self._now())),
+                          callback_group=work)
         self.get_logger().info(f"planner ready: {self._config}")
 
     def _now(self) -> float:
@@ -71,7 +90,8 @@ class PlannerNode(Node):
 
     def _on_parameters(self, params) -> SetParametersResult:
         """Rebuild the planner when a planning parameter changes (validated by PlannerConfig;
-        ``seed`` is read-only, so the rebuilt planner keeps the process's OMPL seed)."""
+        ``seed`` is read-only, so the rebuilt planner keeps the process's OMPL seed): now if
+        no plan runs, else before the next plan, so the answer never waits for a plan."""
         fields = self._config.to_dict()
         values = {p.name: p.value for p in params if p.name in fields}
         if not values:
@@ -80,9 +100,20 @@ class PlannerNode(Node):
             config = PlannerConfig(**{**fields, **values})
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self._planner.close()
-        self._config, self._planner = config, BimanualPlanner(config)
+        self._config = config
+        if self._planner_lock.acquire(blocking=False):
+            try:
+                self._sync_planner()
+            finally:
+                self._planner_lock.release()
         return SetParametersResult(successful=True)
+
+    def _sync_planner(self) -> None:
+        """Rebuild the planner if the parameters changed since it was built (lock held)."""
+        config = self._config
+        if config != self._planner_config:
+            self._planner.close()
+            self._planner, self._planner_config = BimanualPlanner(config), config
 
     def _on_joint_state(self, msg: JointState) -> None:
         refused = self._requests.joint_state(lambda: conv.joint_state_from_msg(msg))
@@ -116,10 +147,12 @@ class PlannerNode(Node):
             self.get_logger().error(f"plan for {episode_id}/{step} failed ({code.name}): {text}")
 
     def _plan(self, job: PlanJob) -> None:
-        started = time.perf_counter()
         kp = job.keypose
-        result = self._planner.plan(job.arms, job.fingers, kp, job.objects)
-        elapsed = time.perf_counter() - started
+        with self._planner_lock:
+            self._sync_planner()  # a change that came mid-plan
+            started = time.perf_counter()
+            result = self._planner.plan(job.arms, job.fingers, kp, job.objects)
+            elapsed = time.perf_counter() - started
         if result.status != PlanStatusCode.NONE:
             self._report(result.status, result.message, kp.episode_id, kp.step, elapsed)
             return
@@ -130,11 +163,12 @@ class PlannerNode(Node):
                      kp.episode_id, kp.step, elapsed, result.duration)
 
     def close(self) -> None:
-        self._planner.close()
+        with self._planner_lock:  # after the plan in progress, if any
+            self._planner.close()
 
 
 def main() -> int:
-    return run_node(PlannerNode)
+    return run_node(PlannerNode, threads=EXECUTOR_THREADS)
 
 
 if __name__ == "__main__":
