@@ -12,7 +12,7 @@ from bi3d.eval.benchmark import PERACT2, Split
 from bi3d.robot import TABLE_TOP_HEIGHT
 from bi3d.sim.bodies import link_pose
 from bi3d.sim.scene import BimanualScene
-from bi3d.sim.tasks import TASKS, drawer, fridge, handover, make_task
+from bi3d.sim.tasks import TASKS, drawer, fridge, handover, make_task, reset_problem
 from bi3d.sim.tasks.push import BUTTON_COLOURS
 from bi3d.sim.tasks.rope import SEGMENTS
 from bi3d.sim.workspace import WORKSPACE_X, WORKSPACE_Y
@@ -552,3 +552,13 @@ def test_rope_success_needs_it_nearly_straight(scene):
     assert bend(0.12) and task.end_distance(scene) > 0.95 * task.span
     assert not bend(0.15), "bent a little too much"
     assert 0.9 * task.span < task.end_distance(scene) < 0.93 * task.span  # a near miss
+
+
+def test_a_reset_request_is_judged_before_the_scene_is_touched():
+    served = ["lift_ball", "push_box"]
+    assert reset_problem("lift_ball", 0, served) is None
+    assert "this bridge serves ['lift_ball', 'push_box']" in reset_problem("fly", 0, served)
+    assert "unknown task 'pick_plate'" in reset_problem("pick_plate", 0, served)  # not served
+    last = TASKS["lift_ball"].num_variations - 1
+    assert reset_problem("lift_ball", last, served) is None
+    assert f"variations 0..{last}, got {last + 1}" in reset_problem("lift_ball", last + 1, served)
