@@ -50,10 +50,23 @@ def run_node(node_factory: Callable[[], object], args: list[str] | None = None,
         if node is not None:
             close = getattr(node, "close", None)
             if callable(close):
-                close()
+                close()  # first: a node's close() stops its long callbacks (sim bridge)
+            _join_callbacks(executor)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _join_callbacks(executor: object) -> None:
+    """Wait for callbacks still running in a MultiThreadedExecutor's thread pool, so the node
+    is not destroyed under them. Jazzy's ``Executor.shutdown()`` does not wait (its check of
+    ``_is_shutdown`` comes after setting it), and the pool's threads would be joined at
+    interpreter exit anyway: this only moves that wait before ``destroy_node``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = getattr(executor, "_executor", None)
+    if isinstance(pool, ThreadPoolExecutor):
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def message_class(type_name: str) -> type:
