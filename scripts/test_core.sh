@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The ROS-free core on its own: install src/bi3d (with its policy and test extras) into a
-# bare virtual environment that holds no ROS wheel, check that no ROS package came with it,
-# and run the core's unit tests (tests/unit) against that installed copy.
+# The ROS-free core on its own: install src/bi3d (with its policy, ray, test and view
+# extras) into a bare virtual environment that holds no ROS wheel, check that no ROS package
+# came with it, and run the core's unit tests (tests/unit) against that installed copy.
 #   scripts/test_core.sh [pytest args...]
 # The environment lives outside the work tree (BI3D_CORE_VENV, default
 # ~/.cache/bi3d/core-venv) and is rebuilt when the core's metadata or the pins change.
@@ -23,7 +23,7 @@ if [[ ! -x "$VENV/bin/python" || "$(cat "$VENV/.bi3d-pins" 2>/dev/null)" != "$pi
   deps="$(mktemp -d)"
   cp -rL "$ROOT/src/bi3d" "$deps/bi3d"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "$deps/bi3d[policy,ray,test]" -c "$ROOT/constraints.txt"
+    "$deps/bi3d[policy,ray,test,view]" -c "$ROOT/constraints.txt"
   rm -rf "$deps"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
     -r "$ROOT/requirements-nodeps.txt"
