@@ -94,7 +94,8 @@ OBJECT_COLOR = (255, 120, 220)
 # Gripper glyph in the TCP frame (z: approach, fingers apart along y), m.
 FINGER_LENGTH = 0.045
 STEM_LENGTH = 0.05
-CLOSED_HALF_WIDTH = 0.008
+CLOSED_HALF_WIDTH = 0.012  # drawn a little wider than a closed Panda so it stays visible
+LABEL_OFFSET = (0.0, 0.0, -0.16)
 DEFAULT_BOUNDS: tuple[float, ...] = VisionConfig().scene_bounds
 
 
@@ -150,6 +151,14 @@ def keypose_label(arm: str, step: int, open_: bool, ignore_collision: bool) -> s
     """``L3 open`` / ``R7 closed, ignore collision``: what the glyph's label says."""
     text = f"{arm[0].upper()}{step} {'open' if open_ else 'closed'}"
     return text + (", ignore collision" if ignore_collision else "")
+
+
+def frustum_depth(depth: np.ndarray) -> float:
+    """How far from its camera the 3D view draws the picture: a tenth of the median valid
+    depth (at most 0.15 m), so a wrist camera's frustum, 0.3 m from what it sees, does not
+    cover the gripper and the keypose it looks at, and the front camera's stays visible."""
+    valid = depth[depth > 0]
+    return float(min(0.15, 0.1 * np.median(valid))) if valid.size else 0.1
 
 
 def _vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -260,15 +269,15 @@ class BagLogger:
         if cam.name not in self.summary.cameras:
             self.summary.cameras.append(cam.name)
         H, W = cam.depth.shape
-        self.rec.log(path, _pose_transform(cam.pose.position, cam.pose.orientation_xyzw))
-        self.rec.log(path, rr.Pinhole(image_from_camera=cam.intrinsics, resolution=[W, H],
-                                      camera_xyz=rr.ViewCoordinates.RDF,
-                                      image_plane_distance=0.12))
-        self.rec.log(f"{path}/rgb", rr.Image(cam.rgb))
         # Far-plane pixels ("nothing hit") as 0, Rerun's "no depth", so they neither
         # stretch the colour map nor become a wall of points in Rerun's own projection.
         depth = np.where((cam.depth < DEPTH_FAR * FAR_FRACTION) & np.isfinite(cam.depth),
                          cam.depth, 0.0).astype(np.float32)
+        self.rec.log(path, _pose_transform(cam.pose.position, cam.pose.orientation_xyzw))
+        self.rec.log(path, rr.Pinhole(image_from_camera=cam.intrinsics, resolution=[W, H],
+                                      camera_xyz=rr.ViewCoordinates.RDF,
+                                      image_plane_distance=frustum_depth(depth)))
+        self.rec.log(f"{path}/rgb", rr.Image(cam.rgb))
         self.rec.log(f"{path}/depth", rr.DepthImage(depth, meter=1.0))
 
     def _scene_objects(self, msg: Any) -> None:
@@ -282,20 +291,20 @@ class BagLogger:
             path = f"world/objects/{_part(obj.name)}"
             seen.add(path)
             self.rec.log(path, _pose_transform(obj.pose.position, obj.pose.orientation_xyzw))
-            WIREFRAME = rr.components.FillMode.MajorWireframe
+            wireframe = rr.components.FillMode.MajorWireframe
             for i, prim in enumerate(obj.primitives):
                 sub = f"{path}/{i}"
                 self.rec.log(sub, _pose_transform(prim.pose.position, prim.pose.orientation_xyzw))
                 d = prim.dimensions
                 shape: Any
                 if prim.shape == PrimitiveShape.BOX:
-                    shape = rr.Boxes3D(sizes=[d[:3]], colors=OBJECT_COLOR, fill_mode=WIREFRAME)
+                    shape = rr.Boxes3D(sizes=[d[:3]], colors=OBJECT_COLOR, fill_mode=wireframe)
                 elif prim.shape == PrimitiveShape.SPHERE:
                     shape = rr.Ellipsoids3D(half_sizes=[[d[0]] * 3], colors=OBJECT_COLOR,
-                                            fill_mode=WIREFRAME)
+                                            fill_mode=wireframe)
                 else:  # CYLINDER: (height, radius), axis along z
                     shape = rr.Cylinders3D(lengths=[d[0]], radii=[d[1]], colors=OBJECT_COLOR,
-                                           fill_mode=WIREFRAME)
+                                           fill_mode=wireframe)
                 self.rec.log(sub, shape)
         for gone in self._objects - seen:
             self.rec.log(gone, rr.Clear(recursive=True))
@@ -354,11 +363,13 @@ class BagLogger:
             color = OPEN_COLOR if open_ else CLOSED_COLOR
             path = f"world/keyposes/{arm}"
             self.rec.log(path, _pose_transform(pose.position, pose.orientation_xyzw),
-                         rr.TransformAxes3D(axis_length=0.08))
+                         rr.TransformAxes3D(axis_length=0.1))
             self.rec.log(f"{path}/gripper", rr.LineStrips3D(
-                gripper_glyph(open_), colors=color, radii=0.004))
+                gripper_glyph(open_), colors=color, radii=0.005))
+            # The label sits up the approach axis, behind the stem, so its box does not
+            # hide the glyph it names.
             self.rec.log(f"{path}/label", rr.Points3D(
-                [[0.0, 0.0, 0.0]], colors=color, radii=0.008,
+                [LABEL_OFFSET], colors=color, radii=0.006,
                 labels=[keypose_label(arm, kp.step, open_, ignore)], show_labels=True))
             self._keyposes[arm].append((pose.position, open_))
             positions = np.array([p for p, _ in self._keyposes[arm]])
@@ -415,14 +426,17 @@ def episode_document(bag: Path) -> str:
 def blueprint(cameras: Sequence[str]) -> Any:
     """The layout: the 3D scene (cameras, cloud, arms, keyposes; not the depth images,
     whose own projection would double the cloud) beside each camera's RGB and depth, the
-    status log under the scene, the step timeline following the end."""
+    status log under the scene, the step timeline following the end (collapsed to its
+    scrubber; expand it to see every entity's events)."""
     _require_rerun()
     cams = [_part(c) for c in cameras]
     scene = rrb.Spatial3DView(
         origin="world", name="scene",
         contents=["+ $origin/**", *[f"- $origin/cameras/{c}/depth" for c in cams]],
-        eye_controls=rrb.EyeControls3D(position=(1.75, -1.35, 1.55),
-                                       look_target=(0.45, 0.0, 0.75), eye_up=(0.0, 0.0, 1.0)))
+        # From the front right, above the table: both arms, the tray area and the front
+        # and shoulder cameras in view.
+        eye_controls=rrb.EyeControls3D(position=(1.3, -1.0, 1.35),
+                                       look_target=(0.4, 0.0, 0.74), eye_up=(0.0, 0.0, 1.0)))
     rgb = [rrb.Spatial2DView(origin=f"world/cameras/{c}", contents=["+ $origin/rgb"],
                              name=f"{c} rgb") for c in cams]
     depth = [rrb.Spatial2DView(origin=f"world/cameras/{c}", contents=["+ $origin/depth"],
@@ -433,7 +447,7 @@ def blueprint(cameras: Sequence[str]) -> Any:
                          row_shares=[3, 1]),
             rrb.Vertical(rrb.Grid(*rgb, name="rgb"), rrb.Grid(*depth, name="depth")),
             column_shares=[3, 2]),
-        rrb.TimePanel(timeline=STEP, play_state="following"),
+        rrb.TimePanel(timeline=STEP, play_state="following", state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )
