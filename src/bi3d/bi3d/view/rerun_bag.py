@@ -384,19 +384,19 @@ class BagLogger:
     def _plan_status(self, m: BagMessage) -> None:
         msg = m.message
         self._at(m.timestamp_ns, msg.step)
-        code = codes.name_of(codes.PlanStatusCode, msg.error_code)
-        text = (f"step {msg.step}: {code}: {msg.error_msg} (planning "
-                f"{msg.planning_time * 1e3:.0f} ms, trajectory {msg.trajectory_duration:.2f} s)")
+        text = (f"step {msg.step}: {_code(codes.PlanStatusCode, msg.error_code)}"
+                f"{msg.error_msg} (planning {msg.planning_time * 1e3:.0f} ms, trajectory "
+                f"{msg.trajectory_duration:.2f} s)")
         self.rec.log("status/plan", rr.TextLog(text, level="INFO" if msg.error_code == 0
                                                 else "ERROR"))
 
     def _policy_status(self, m: BagMessage) -> None:
         msg = m.message
         self._at(m.timestamp_ns, msg.step)
-        state = codes.name_of(codes.PolicyState, msg.state)
-        code = codes.name_of(codes.PolicyErrorCode, msg.error_code)
-        text = (f"step {msg.step}: {state} {code}: {msg.error_msg} "
-                f"(inference {msg.inference_time:.2f} s, {msg.policy_name or 'no policy'})")
+        state = codes.name_of(codes.PolicyState, msg.state, f"state {msg.state}")
+        text = (f"step {msg.step}: {state}: {_code(codes.PolicyErrorCode, msg.error_code)}"
+                f"{msg.error_msg} (inference {msg.inference_time:.2f} s, "
+                f"{msg.policy_name or 'no policy'})")
         self.rec.log("status/policy", rr.TextLog(text, level="INFO" if msg.error_code == 0
                                                   else "ERROR"))
 
@@ -405,8 +405,8 @@ class BagLogger:
         self.step = max(self.step, int(msg.step))
         self._at(m.timestamp_ns, msg.step)
         state = codes.name_of(codes.EpisodeState, msg.state, f"state {msg.state}")
-        code = codes.name_of(codes.EpisodeErrorCode, msg.error_code)
-        text = f"step {msg.step}/{msg.step_limit}: {state} {code}: {msg.error_msg}"
+        text = (f"step {msg.step}/{msg.step_limit}: {state}: "
+                f"{_code(codes.EpisodeErrorCode, msg.error_code)}{msg.error_msg}")
         if msg.state == codes.EpisodeState.ERROR or msg.error_code != 0:
             level = "ERROR"
         elif msg.state == codes.EpisodeState.STEP_LIMIT:
@@ -414,6 +414,11 @@ class BagLogger:
         else:
             level = "INFO"
         self.rec.log("status/episode", rr.TextLog(text, level=level))
+
+
+def _code(enum: Any, value: int) -> str:
+    """``"IK_FAILED: "`` for an error code, nothing for NONE (the text says "ok")."""
+    return "" if value == 0 else f"{codes.name_of(enum, value, f'code {value}')}: "
 
 
 def episode_document(bag: Path) -> str:
