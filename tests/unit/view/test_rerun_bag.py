@@ -205,6 +205,16 @@ def test_cli_refuses_what_is_not_a_bag(tmp_path, capsys, make):
     assert not (tmp_path / "out.rrd").exists()
 
 
+def test_cli_says_which_bag_it_cannot_read(tmp_path, capsys):
+    """A folder that looks like a bag (metadata.yaml) but is not one: exit 1, naming it."""
+    bag = tmp_path / "broken"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9}\n")
+    assert rb.main([str(bag), "--save", str(tmp_path / "out.rrd")]) == 1
+    err = capsys.readouterr().err
+    assert f"{bag}: cannot read the bag" in err
+
+
 def test_cli_needs_an_output_and_one_file_per_bag(tmp_path, capsys, synthetic_bag):
     with pytest.raises(SystemExit) as exc:
         rb.main([str(synthetic_bag.path)])

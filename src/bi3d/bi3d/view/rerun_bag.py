@@ -592,13 +592,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         for bag, out in zip(bags, outputs, strict=True):
             out.parent.mkdir(parents=True, exist_ok=True)
             rec = new_recording(bag.name)
-            cameras = _camera_names(bag)
-            rec.save(out, default_blueprint=blueprint(cameras))
             try:
+                rec.save(out, default_blueprint=blueprint(_camera_names(bag)))
                 summary = log_bag(bag, rec, options)
             except Exception as e:  # a bag rosbags cannot read: say which and why
                 rec.disconnect()
-                print(f"bi3d_view: {bag}: cannot read the bag: {e}", file=sys.stderr)
+                print(f"bi3d_view: {bag}: cannot read the bag: {type(e).__name__}: {e}",
+                      file=sys.stderr)
                 return 1
             rec.flush()
             rec.disconnect()
