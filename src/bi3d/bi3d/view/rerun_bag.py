@@ -18,8 +18,9 @@ What one bag becomes (one Rerun recording per bag, its recording id the bag's na
   the step's planned JointTrajectory;
 - ``world/objects/<name>``: the scene objects' collision primitives (the planner's world);
 - ``status/plan``, ``status/episode``, ``status/policy``: every status as a TextLog whose
-  level follows its code; ``status/viewer``: what the viewer could not use, and why;
-- ``episode``: the bag's metadata and instruction (TextDocument).
+  level follows its code (``status/episode`` opens with the task and instruction);
+  ``status/viewer``: what the viewer could not use, and why;
+- ``episode``: the bag's metadata (task, seed, outcome ...; TextDocument).
 
 Two timelines: ``bag_time`` (the bag's log time, when the recorder received each message)
 and ``step`` (the observation step each message belongs to). Rerun's own ``log_time`` /
