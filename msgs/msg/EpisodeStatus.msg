@@ -12,6 +12,13 @@ uint16 UNKNOWN_TASK=2
 uint16 EXECUTION_FAILED=3
 uint16 UPSTREAM_FAILURE=4
 uint16 STEP_TIMEOUT=5
+# A peer node the episode needs left the ROS graph (exited, or killed and its DDS lease
+# ran out); error_msg names the node. Published by the sim bridge (policy, planner,
+# recorder) or, for a lost sim bridge, by the planner on its behalf.
+uint16 POLICY_LOST=6
+uint16 PLANNER_LOST=7
+uint16 SIM_BRIDGE_LOST=8
+uint16 RECORDER_LOST=9
 uint16 UNKNOWN=99
 
 # stamp: simulation time of this status.

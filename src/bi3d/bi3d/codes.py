@@ -59,6 +59,12 @@ class EpisodeErrorCode(IntEnum):
     EXECUTION_FAILED = 3
     UPSTREAM_FAILURE = 4  # the policy or planner failed the step; their status says how
     STEP_TIMEOUT = 5
+    # A peer node the episode needs left the ROS graph (``bi3d.eval.liveness``); the text
+    # names the node. The sim bridge reports the first three, the planner SIM_BRIDGE_LOST.
+    POLICY_LOST = 6
+    PLANNER_LOST = 7
+    SIM_BRIDGE_LOST = 8
+    RECORDER_LOST = 9
     UNKNOWN = 99
 
 
@@ -101,6 +107,12 @@ class EvaluatorErrorCode(IntEnum):
     RESET_FAILED = 1  # reset_episode refused the request (unknown task or variation)
     RESET_TIMEOUT = 2  # reset_episode did not answer
     EPISODE_TIMEOUT = 3  # the episode did not end within the evaluator's timeout
+    # A peer node left the ROS graph and no episode_status said so (``bi3d.eval.liveness``):
+    # e.g. the sim bridge died before answering a reset, or a peer was gone before one.
+    POLICY_LOST = 4
+    PLANNER_LOST = 5
+    SIM_BRIDGE_LOST = 6
+    RECORDER_LOST = 7
     UNKNOWN = 99
 
 
