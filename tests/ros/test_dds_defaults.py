@@ -98,6 +98,23 @@ def test_profile_confines_udp_to_loopback_and_enlarges_shared_memory():
     assert participant.findtext(".//f:useBuiltinTransports", namespaces=ns) == "false"
 
 
+def test_profile_lease_lets_a_killed_node_leave_the_graph_within_seconds():
+    # A SIGKILLed participant stays in the ROS graph until its lease expires (Fast DDS:
+    # 20 s by default); the liveness checks (bi3d.eval.liveness) see no sooner than that.
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    discovery = ET.parse(fastdds_profile_path()).getroot().find(
+        ".//f:participant/f:rtps/f:builtin/f:discovery_config", ns)
+
+    def seconds(tag: str) -> float:
+        node = discovery.find(f"f:{tag}", ns)
+        return (int(node.findtext("f:sec", namespaces=ns))
+                + int(node.findtext("f:nanosec", namespaces=ns)) * 1e-9)
+
+    lease, announce = seconds("leaseDuration"), seconds("leaseAnnouncement")
+    assert 1.0 <= lease <= 5.0
+    assert announce <= lease / 2  # a lost announcement or two must not expire a live node
+
+
 def _env_seen_by(command: str, extra: dict[str, str]) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in DDS_VARS} | extra
     out = subprocess.run(["bash", "-c", command], env=env, capture_output=True, text=True,
