@@ -13,6 +13,12 @@ a time, as on a single-threaded executor, so ``PlanRequests`` needs no lock); th
 services stay in the default group, on a MultiThreadedExecutor, so they answer while a plan
 runs. A planning parameter changed mid-plan takes effect from the next plan: the planner is
 rebuilt only while no plan holds it (``_planner_lock``).
+
+When the sim bridge leaves the ROS graph mid-episode (``bi3d.eval.liveness``), the planner
+ends the episode in its place: it publishes the sim's last RUNNING ``episode_status`` as
+ERROR with SIM_BRIDGE_LOST, so the evaluator and the recorder (which closes the bag with
+that ending) learn of it from the topic they follow. The liveness check and the episode_status
+subscription have a callback group of their own, so a plan in progress does not delay it.
 """
 
 from __future__ import annotations
@@ -26,12 +32,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from bi3d.codes import Rejection
+from bi3d.codes import EpisodeState, Rejection
+from bi3d.eval.liveness import PLANNER_NEEDS
 from bi3d.planning import BimanualPlanner, PlannerConfig, PlanStatusCode
 from bi3d.planning.requests import PENDING_TIMEOUT, Outcome, PlanJob, PlanRequests
-from bi3d_msgs.msg import BimanualKeypose, Observation, PlanStatus
+from bi3d_msgs.msg import BimanualKeypose, EpisodeStatus, Observation, PlanStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
+from bi3d_ros.liveness import declare_peer_watch, graph_nodes
 from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
@@ -83,6 +91,7 @@ class PlannerNode(Node):
         self._status_pub = self.create_publisher(PlanStatus, topics.PLAN_STATUS, qos.STATUS)
         self.create_timer(0.5, lambda: self._handle(self._requests.expire(self._now())),
                           callback_group=work)
+        self._init_liveness()
         self.get_logger().info(f"planner ready: {self._config}")
 
     def _now(self) -> float:
@@ -161,6 +170,42 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(conv.trajectory_to_msg(result.trajectory, job.received))
         self._report(PlanStatusCode.NONE, "ok" + (" (direct)" if result.direct else ""),
                      kp.episode_id, kp.step, elapsed, result.duration)
+
+    # --- liveness (bi3d.eval.liveness) ---------------------------------------------
+    def _init_liveness(self) -> None:
+        """Watch the sim bridge; follow its episode_status to know the running episode."""
+        self._peers, period = declare_peer_watch(
+            self, {peer: peer.value for peer in PLANNER_NEEDS}, "planner")
+        self._sim_status: EpisodeStatus | None = None  # the latest episode_status seen
+        self._ended_for: set[str] = set()  # episodes this planner ended (once each)
+        # A group of their own: a plan in progress (the topic group) does not delay them,
+        # and they touch nothing PlanRequests or the planner holds.
+        group = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(EpisodeStatus, topics.EPISODE_STATUS,
+                                 self._on_episode_status, qos.STATUS, callback_group=group)
+        self._episode_pub = self.create_publisher(EpisodeStatus, topics.EPISODE_STATUS,
+                                                  qos.STATUS)
+        self.create_timer(period, self._check_peers, callback_group=group)
+
+    def _on_episode_status(self, msg: EpisodeStatus) -> None:
+        self._sim_status = msg
+
+    def _check_peers(self) -> None:
+        lost = self._peers.observe(graph_nodes(self), time.monotonic())
+        last = self._sim_status
+        if (not lost or last is None or last.state != EpisodeState.RUNNING
+                or last.episode_id in self._ended_for):
+            return
+        loss = lost[0]
+        text = (f"{loss.describe('planner')}; episode {last.episode_id} ended at step "
+                f"{last.step} (status published by the planner)")
+        self._ended_for.add(last.episode_id)
+        self._episode_pub.publish(conv.episode_status_to_msg(
+            last.episode_id, last.task, last.variation, last.seed, last.step, last.step_limit,
+            EpisodeState.ERROR, loss.episode_code, text,
+            last.header.stamp.sec + last.header.stamp.nanosec * 1e-9,  # the sim's clock
+            last.render_time, last.execute_time))
+        self.get_logger().error(f"{loss.episode_code.name}: {text}")
 
     def close(self) -> None:
         with self._planner_lock:  # after the plan in progress, if any

@@ -13,6 +13,10 @@ reset and the parameter services answer while a trajectory executes. A reset tha
 mid-motion stops it at the next control frame (the old episode ends EXECUTION_FAILED /
 ABORTED) and then builds the new one. ``_sim_lock`` gives the simulator to one callback at
 a time; ``_state_lock`` guards the episode and what is published about it.
+
+A peer the episode needs leaving the ROS graph (``bi3d.eval.liveness``) ends it with that
+peer's code (POLICY_LOST, ...); the check runs in the topic callbacks' group, so it never
+ends an episode under a trajectory in motion (its status follows the motion).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from bi3d.codes import (
     to_code,
 )
 from bi3d.eval.episode import Episode
+from bi3d.eval.liveness import SIM_BRIDGE_NEEDS, Peer
 from bi3d.sim.config import RENDERERS, CameraConfig, SceneConfig
 from bi3d.sim.env import BimanualSim
 from bi3d.sim.execution import (
@@ -50,6 +55,7 @@ from bi3d_msgs.msg import EpisodeStatus, Observation, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
+from bi3d_ros.liveness import declare_peer_watch, graph_nodes
 from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
@@ -129,6 +135,7 @@ class SimBridgeNode(Node):
         self._observed_at = 0  # ROS time (ns) the current observation went out
         self.create_timer(1.0, self._check_step_timeout, callback_group=self._work)
         self._render_time = self._execute_time = 0.0
+        self._init_liveness()
         self._publish_status(EpisodeErrorCode.NONE, "idle: call reset_episode")
         self.get_logger().info(f"sim bridge ready: {len(self._tasks)} tasks, {image_size} px")
 
@@ -329,6 +336,32 @@ class SimBridgeNode(Node):
         code = to_code(PolicyErrorCode, msg.error_code)
         if code != PolicyErrorCode.NONE:
             self._upstream_failure(code, msg.episode_id, msg.step, msg.error_msg)
+
+    # --- liveness (bi3d.eval.liveness) ---------------------------------------------
+    def _init_liveness(self) -> None:
+        """Watch the ROS graph for the peers an episode needs (policy, planner; the
+        recorder when ``recorder_node`` is set), so that a dead one ends the episode within
+        seconds, named, instead of at ``step_timeout``."""
+        defaults = {peer: peer.value for peer in SIM_BRIDGE_NEEDS} | {Peer.RECORDER: ""}
+        self._peers, period = declare_peer_watch(self, defaults, "sim bridge")
+        # In the topic callbacks' group: never while a trajectory executes (the episode
+        # must not end under the motion, whose end advances it).
+        self.create_timer(period, self._check_peers, callback_group=self._work)
+
+    def _check_peers(self) -> None:
+        # Checked while idle too: only a peer seen before can be lost, and one lost
+        # between episodes fails the next episode at its first check.
+        lost = self._peers.observe(graph_nodes(self), time.monotonic())
+        if not lost:
+            return
+        with self._state_lock:
+            if not self._episode.running:
+                return
+            loss = lost[0]
+            text = (f"{loss.describe('sim bridge')}; episode {self._episode.episode_id} "
+                    f"ended at step {self._episode.step}")
+            self._episode.fail(loss.episode_code, text)
+            self._publish_status(self._episode.error_code, text)
 
     def close(self) -> None:
         """Stop a trajectory in motion (its episode ends ABORTED), then the simulator: the

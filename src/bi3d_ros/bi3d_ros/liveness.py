@@ -1,0 +1,72 @@
+"""rclpy side of ``bi3d.eval.liveness``: the graph snapshot a ``PeerWatch`` is fed, and the
+node parameters that say which peers a node needs.
+
+Each watcher checks the graph from a timer (``liveness_period``); the rules (who counts as
+gone, after what grace) are the core's and are tested there against a fake graph.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+
+from rclpy.node import Node
+
+from bi3d.eval.liveness import (
+    CHECK_PERIOD,
+    EPISODE_CODES,
+    GRACE,
+    Peer,
+    PeerLoss,
+    PeerWatch,
+    qualified_name,
+)
+from bi3d_ros.params import declare_float, declare_value
+
+
+def graph_nodes(node: Node) -> set[str]:
+    """Fully-qualified names of the nodes in ``node``'s view of the ROS graph now."""
+    return {qualified_name(name, namespace)
+            for name, namespace in node.get_node_names_and_namespaces()}
+
+
+def declare_peer_watch(node: Node, defaults: Mapping[Peer, str], watcher: str
+                       ) -> tuple[PeerWatch, float]:
+    """Declare ``<peer>_node`` for every peer in ``defaults`` (a relative name resolves in
+    ``node``'s namespace; empty: not watched), ``peer_grace`` and ``liveness_period``;
+    returns the watch and the check period. ``watcher`` names ``node`` in the texts."""
+    nodes = {}
+    for peer, default in defaults.items():
+        name = declare_value(
+            node, f"{peer.value}_node", default,
+            f"node name of the {peer.value} this {watcher} needs: when it leaves the ROS "
+            f"graph mid-episode the episode ends with {EPISODE_CODES[peer].name}; a relative "
+            "name is in this node's namespace; empty: not watched", read_only=True)
+        nodes[peer] = qualified_name(name, node.get_namespace()) if name else ""
+    grace = declare_float(
+        node, "peer_grace", GRACE,
+        "s a peer that was in the ROS graph must be missing from it before it counts as "
+        "lost (a killed node leaves when its DDS lease runs out: 3 s with bi3d's profile)",
+        0.0, 60.0, read_only=True)
+    period = declare_float(node, "liveness_period", CHECK_PERIOD,
+                           "s between checks of the ROS graph for the peers this node needs",
+                           0.05, 10.0, read_only=True)
+    return PeerWatch(nodes, grace), period
+
+
+class GraphCheck:
+    """A ``PeerWatch`` fed from ``node``'s graph, at most every ``period`` s however often
+    it is asked: for a waiting loop rather than a timer (the evaluator)."""
+
+    def __init__(self, node: Node, watch: PeerWatch, period: float = CHECK_PERIOD) -> None:
+        self.node, self.watch, self.period = node, watch, period
+        self._next = 0.0
+        self._lost: list[PeerLoss] = []
+
+    def lost(self, force: bool = False) -> list[PeerLoss]:
+        """The required peers lost as of the latest check (a new one when due or forced)."""
+        now = time.monotonic()
+        if force or now >= self._next:
+            self._next = now + self.period
+            self._lost = self.watch.observe(graph_nodes(self.node), now)
+        return self._lost
