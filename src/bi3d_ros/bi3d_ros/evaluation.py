@@ -7,6 +7,13 @@ episode the sim ends with UPSTREAM_FAILURE is attributed to the policy or planne
 that failed the same (episode_id, step), with that stage's code. ``recording_of`` tells
 from the recorder's own reports (``recorder_status``) whether an episode was recorded
 whole (``bi3d.eval.recording``).
+
+It also watches the ROS graph for the nodes an episode needs (``bi3d.eval.liveness``: the
+policy, planner and sim bridge; the recorder too once ``wait_for_stack`` is asked to
+require it). When one leaves mid-episode, the sim bridge (or, for a lost sim bridge, the
+planner) ends the episode on ``episode_status`` with that peer's code; the client waits
+``PEER_STATUS_WAIT`` s for that status and otherwise ends the episode itself with the
+evaluator's code for the peer. A peer already gone before a reset fails the episode at once.
 """
 
 from __future__ import annotations
@@ -32,11 +39,13 @@ from bi3d.codes import (
     to_code,
 )
 from bi3d.eval.closed_loop import EpisodeResult, StageTimes
+from bi3d.eval.liveness import EVALUATOR_NEEDS, GRACE, Peer, PeerLoss, PeerWatch, qualified_name
 from bi3d.eval.recording import RecorderReport, StatusKey, recording_verdict
 from bi3d_msgs.msg import EpisodeStatus, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import qos, topics
 from bi3d_ros.conversions import recorder_report_from_msg
+from bi3d_ros.liveness import GraphCheck
 
 # How long to wait for the failing stage's status once the sim reports UPSTREAM_FAILURE:
 # the sim reacted to that status, but topics from different publishers are not ordered.
@@ -44,14 +53,22 @@ UPSTREAM_STATUS_WAIT = 2.0  # s
 # How long to wait, once an episode ended, for the recorder to report writing its last
 # status: the report crosses DDS after the status itself reached the recorder.
 RECORDER_REPORT_WAIT = 5.0  # s
+# How long to wait, once this client sees a required peer gone mid-episode, for the
+# episode_status that names it (the sim bridge or planner checks the graph on its own
+# timer, and the sim may be busy executing a trajectory) before ending it on its own.
+PEER_STATUS_WAIT = 5.0  # s
 
 
 class StackClient(Node):
     """Spun by an executor in another thread; ``run_episode`` blocks the caller."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, peer_grace: float = GRACE, **kwargs) -> None:
         super().__init__("evaluator", namespace=topics.NAMESPACE, **kwargs)
         self._lock = threading.Lock()
+        # The nodes an episode needs, by their default names (those _WIRING waits for).
+        self._peers = GraphCheck(self, PeerWatch(
+            {peer: qualified_name(peer.value, self.get_namespace()) for peer in EVALUATOR_NEEDS},
+            peer_grace))
         # Every status seen, by episode id: statuses can arrive before the reset reply.
         self._episode_statuses: dict[str, list[EpisodeStatus]] = defaultdict(list)
         self._policy_times: dict[str, dict[int, float]] = defaultdict(dict)
@@ -130,8 +147,11 @@ class StackClient(Node):
         other's topics and (with ``require_recorder``) the recorder to every episode
         topic, so the first messages of the first episode are not lost to discovery."""
         deadline = time.monotonic() + timeout
+        if require_recorder:
+            self.require_peer(Peer.RECORDER)
         self.wait_for_reset(timeout)
         while time.monotonic() < deadline:
+            self._peers.lost()  # a sighting now makes a later departure count
             with self._lock:
                 policy = self._policy_state
             missing = self._missing_wiring(require_recorder)
@@ -144,6 +164,14 @@ class StackClient(Node):
         raise TimeoutError(f"stack not ready after {timeout} s: policy status "
                            f"{None if policy is None else policy.error_msg!r}, "
                            f"subscriptions not seen: {missing}")
+
+    def require_peer(self, peer: Peer, node: str | None = None) -> None:
+        """Watch ``peer`` too (default node name: its own, in this client's namespace)."""
+        self._peers.watch.require(peer, qualified_name(node or peer.value, self.get_namespace()))
+
+    def lost_peers(self) -> list[PeerLoss]:
+        """The required peers gone from the ROS graph, as of a check now."""
+        return self._peers.lost(force=True)
 
     def _final(self, episode_id: str) -> EpisodeStatus | None:
         """The status that ended the episode. A rejected trajectory ends it too: nothing
@@ -219,37 +247,69 @@ class StackClient(Node):
 
     def run_episode(self, task: str, variation: int, seed: int,
                     timeout: float) -> EpisodeResult:
-        """Reset (task, variation, seed) and wait until the sim reports the episode's end."""
+        """Reset (task, variation, seed) and wait until the sim reports the episode's end, a
+        required peer is gone (``bi3d.eval.liveness``), or ``timeout`` s pass."""
         self.last_episode_id = None
+
+        def evaluator_failure(code: EvaluatorErrorCode, text: str, steps: int = 0,
+                              times: StageTimes | None = None) -> EpisodeResult:
+            return EpisodeResult(task, variation, seed, False, steps, EpisodeState.ERROR,
+                                 Failure(Stage.EVALUATOR, code, text), times or StageTimes())
+
+        gone = self.lost_peers()
+        if gone:  # left since the last episode: a reset would only start a doomed episode
+            return evaluator_failure(gone[0].evaluator_code,
+                                     f"{gone[0].describe('evaluator')}; no episode started")
         future = self._reset.call_async(
             ResetEpisode.Request(task=task, variation=variation, seed=seed))
         deadline = time.monotonic() + timeout
-
-        def evaluator_failure(code: EvaluatorErrorCode, text: str,
-                              times: StageTimes | None = None) -> EpisodeResult:
-            return EpisodeResult(task, variation, seed, False, 0, EpisodeState.ERROR,
-                                 Failure(Stage.EVALUATOR, code, text), times or StageTimes())
-
         while not future.done():
             if time.monotonic() > deadline:
                 return evaluator_failure(EvaluatorErrorCode.RESET_TIMEOUT,
                                          f"reset_episode did not answer within {timeout} s")
+            sim_lost = [x for x in self._peers.lost() if x.peer is Peer.SIM_BRIDGE]
+            if sim_lost:  # nobody else will answer the reset
+                return evaluator_failure(sim_lost[0].evaluator_code,
+                                         f"{sim_lost[0].describe('evaluator')}; "
+                                         "reset_episode unanswered")
             time.sleep(0.01)
         reply = future.result()
         if not reply.success:  # the sim's reply says why in text only (unknown task, ...)
             return evaluator_failure(EvaluatorErrorCode.RESET_FAILED, reply.message)
         self.last_episode_id = reply.episode_id
         final = None
+        lost_since: float | None = None
         while final is None and time.monotonic() < deadline:
             time.sleep(0.02)
             final = self._final(reply.episode_id)
+            if final is not None:
+                break
+            gone = self._peers.lost()
+            if not gone:
+                lost_since = None
+                continue
+            now = time.monotonic()
+            lost_since = now if lost_since is None else lost_since
+            if now - lost_since >= PEER_STATUS_WAIT:  # nobody said so on episode_status
+                return evaluator_failure(
+                    gone[0].evaluator_code,
+                    f"{gone[0].describe('evaluator')}; no episode_status ended episode "
+                    f"{reply.episode_id} within {PEER_STATUS_WAIT} s",
+                    self._last_step(reply.episode_id), self._stage_times(reply.episode_id))
         times = self._stage_times(reply.episode_id)
         if final is None:
             return evaluator_failure(EvaluatorErrorCode.EPISODE_TIMEOUT,
-                                     f"episode did not end within {timeout} s", times)
+                                     f"episode did not end within {timeout} s",
+                                     self._last_step(reply.episode_id), times)
         # A status that ends the episode while it still runs (a rejected trajectory) is an
         # error of the episode: nothing in the stack re-plans.
         state = (EpisodeState(final.state) if final.state in ENDED_STATES
                  else EpisodeState.ERROR)
         return EpisodeResult(task, variation, seed, state == EpisodeState.SUCCESS,
                              final.step, state, self._failure(final), times)
+
+    def _last_step(self, episode_id: str) -> int:
+        """The step of the latest status of ``episode_id`` seen (0 without one)."""
+        with self._lock:
+            statuses = self._episode_statuses.get(episode_id, [])
+            return statuses[-1].step if statuses else 0

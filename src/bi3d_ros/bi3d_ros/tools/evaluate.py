@@ -16,6 +16,11 @@ With ``--require-recorder`` every episode must also be recorded whole, as the re
 itself reports it (``recorder_status``; ``bi3d.eval.recording``): the report is still
 written, but the episodes that were not are listed with their ``RecordingCode`` and the
 exit status is 3 (``EXIT_NOT_RECORDED``).
+
+A node an episode needs leaving the ROS graph mid-run (killed, crashed: ``bi3d.eval.liveness``)
+ends that episode within seconds with the peer's code (e.g. ``sim:POLICY_LOST``); the run
+stops there, since every later episode would end the same way, the report of the episodes
+run so far is written, and the exit status is 4 (``EXIT_PEER_LOST``), naming the node.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from bi3d_ros.dds import apply_network_defaults
 
 EVAL_SEED_START = 100_000
 EXIT_NOT_RECORDED = 3  # --require-recorder and some episode was not recorded whole
+EXIT_PEER_LOST = 4  # an episode ended because a node it needs left the ROS graph
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -81,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     from bi3d.codes import RecordingCode
+    from bi3d.eval.liveness import peer_of
     from bi3d_ros.evaluation import StackClient
 
     rclpy.init()
@@ -91,9 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     spinner.start()
     results = []
     not_recorded: list[str] = []
+    peer_lost: str | None = None
+    episodes = episodes_to_run(args)
     try:
         client.wait_for_stack(timeout=120.0, require_recorder=args.require_recorder)
-        for task, variation, seed in tqdm(episodes_to_run(args), desc="episodes", unit="ep"):
+        for task, variation, seed in tqdm(episodes, desc="episodes", unit="ep"):
             result = client.run_episode(task, variation, seed, args.timeout)
             results.append(result)
             episode_id = client.last_episode_id
@@ -107,6 +116,13 @@ def main(argv: list[str] | None = None) -> int:
             failure = result.failure
             tqdm.write(f"{task} seed {result.seed}: {result.state.name} after {result.steps} "
                        "steps" + (f" ({failure.label}: {failure.text})" if failure else ""))
+            peer = peer_of(failure)
+            if peer is not None and failure is not None:
+                peer_lost = (f"the {peer.value} node left the ROS graph during {task} "
+                             f"variation {variation} seed {seed} ({failure.label}: "
+                             f"{failure.text}); stopped after {len(results)} of "
+                             f"{len(episodes)} episodes")
+                break
     except KeyboardInterrupt:
         print("interrupted: reporting the episodes that finished", file=sys.stderr)
     except (TimeoutError, RuntimeError) as err:  # the stack is not (all) up
@@ -125,8 +141,10 @@ def main(argv: list[str] | None = None) -> int:
     if not_recorded:
         print(f"error: {len(not_recorded)} of {len(results)} episodes were not recorded "
               "whole (--require-recorder):\n  " + "\n  ".join(not_recorded), file=sys.stderr)
-        return EXIT_NOT_RECORDED
-    return 0
+    if peer_lost is not None:  # the more basic fault: say it last, where it is seen
+        print(f"error: {peer_lost}", file=sys.stderr)
+        return EXIT_PEER_LOST
+    return EXIT_NOT_RECORDED if not_recorded else 0
 
 
 if __name__ == "__main__":
