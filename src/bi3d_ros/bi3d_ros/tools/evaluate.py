@@ -129,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
     finally:
         executor.shutdown()
+        # Before interpreter exit: a spin thread still inside rclpy then aborts the process
+        # ("terminate called without an active exception", exit 134) and masks the status.
+        spinner.join(timeout=5)
         client.destroy_node()
         rclpy.try_shutdown()
     if not results:
