@@ -39,7 +39,7 @@ from bi3d.planning.requests import PENDING_TIMEOUT, Outcome, PlanJob, PlanReques
 from bi3d_msgs.msg import BimanualKeypose, EpisodeStatus, Observation, PlanStatus
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
-from bi3d_ros.liveness import declare_peer_watch, graph_nodes
+from bi3d_ros.liveness import check_peers, declare_peer_watch
 from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
@@ -191,7 +191,7 @@ class PlannerNode(Node):
         self._sim_status = msg
 
     def _check_peers(self) -> None:
-        lost = self._peers.observe(graph_nodes(self), time.monotonic())
+        lost = check_peers(self, self._peers, "planner")
         last = self._sim_status
         if (not lost or last is None or last.state != EpisodeState.RUNNING
                 or last.episode_id in self._ended_for):

@@ -55,7 +55,7 @@ from bi3d_msgs.msg import EpisodeStatus, Observation, PlanStatus, PolicyStatus
 from bi3d_msgs.srv import ResetEpisode
 from bi3d_ros import conversions as conv
 from bi3d_ros import qos, topics
-from bi3d_ros.liveness import declare_peer_watch, graph_nodes
+from bi3d_ros.liveness import check_peers, declare_peer_watch
 from bi3d_ros.params import declare_float, declare_int, declare_value
 from bi3d_ros.runner import run_node
 
@@ -351,7 +351,7 @@ class SimBridgeNode(Node):
     def _check_peers(self) -> None:
         # Checked while idle too: only a peer seen before can be lost, and one lost
         # between episodes fails the next episode at its first check.
-        lost = self._peers.observe(graph_nodes(self), time.monotonic())
+        lost = check_peers(self, self._peers, "sim bridge")
         if not lost:
             return
         with self._state_lock:

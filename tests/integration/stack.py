@@ -62,7 +62,11 @@ class Stack:
     """recorder + sim_bridge + planner + policy, plus an evaluator client in this process."""
 
     def __init__(self, tmp: Path, checkpoint: Path, step_limit: int = 2,
-                 step_timeout: float = 120.0) -> None:
+                 step_timeout: float = 120.0, sim_args: tuple[str, ...] = (),
+                 client: bool = True) -> None:
+        """``sim_args``: more ``-p name:=value`` for the sim bridge. ``client``: False
+        when the evaluator runs elsewhere (a ``bi3d_evaluate`` process), so that only one
+        node is named evaluator."""
         self.bags = tmp / "bags"
         self.nodes = {
             "recorder": NodeProcess("recorder", ["-p", f"output_dir:={self.bags}",
@@ -70,26 +74,29 @@ class Stack:
                                     tmp / "recorder.log"),
             "sim_bridge": NodeProcess("sim_bridge", [
                 "-p", f"image_size:={IMAGE_SIZE}", "-p", f"step_limit:={step_limit}",
-                "-p", f"step_timeout:={step_timeout}"], tmp / "sim_bridge.log"),
+                "-p", f"step_timeout:={step_timeout}", *sim_args], tmp / "sim_bridge.log"),
             "planner": NodeProcess("planner", [], tmp / "planner.log"),
             "policy": NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}"],
                                   tmp / "policy.log"),
         }
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.client = StackClient(context=self.context)
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.client)
-        self._spin = threading.Thread(target=self._executor.spin, daemon=True)
-        self._spin.start()
+        self.context: Context | None = None
+        if client:
+            self.context = Context()
+            rclpy.init(context=self.context)
+            self.client = StackClient(context=self.context)
+            self._executor = SingleThreadedExecutor(context=self.context)
+            self._executor.add_node(self.client)
+            self._spin = threading.Thread(target=self._executor.spin, daemon=True)
+            self._spin.start()
 
     def logs(self) -> str:
         return "\n".join(f"--- {n}\n{p.log()[-3000:]}" for n, p in self.nodes.items())
 
     def stop(self) -> dict[str, int]:
-        self._executor.shutdown()
-        self.client.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        if self.context is not None:
+            self._executor.shutdown()
+            self.client.destroy_node()
+            rclpy.try_shutdown(context=self.context)
         codes = {}
         for name in ("policy", "planner", "sim_bridge", "recorder"):  # recorder last
             codes[name] = self.nodes[name].stop()

@@ -107,6 +107,22 @@ def test_a_peer_that_comes_back_within_the_grace_is_not_lost_and_one_restarted_i
     assert graph.check(0.5) == []
 
 
+def test_arrivals_are_the_first_sighting_and_each_return():
+    graph = FakeGraph(watch_of(Peer.POLICY, Peer.PLANNER), "/bi3d/planner")
+    graph.check()
+    assert graph.watch.arrivals == [Peer.PLANNER]
+    graph.join("/bi3d/policy")
+    graph.check(0.5)
+    assert graph.watch.arrivals == [Peer.POLICY]
+    graph.check(0.5)
+    assert graph.watch.arrivals == []  # still there: no news
+    graph.leave("/bi3d/policy")
+    graph.check(0.5)
+    graph.join("/bi3d/policy")
+    graph.check(0.5)
+    assert graph.watch.arrivals == [Peer.POLICY]  # back (restarted, or a blip)
+
+
 def test_only_required_peers_count_and_other_nodes_leaving_do_not():
     graph = FakeGraph(watch_of(Peer.SIM_BRIDGE), "/bi3d/sim_bridge", "/bi3d/policy",
                       "/other/sim_bridge")

@@ -54,6 +54,16 @@ def declare_peer_watch(node: Node, defaults: Mapping[Peer, str], watcher: str
     return PeerWatch(nodes, grace), period
 
 
+def check_peers(node: Node, watch: PeerWatch, watcher: str) -> list[PeerLoss]:
+    """One check of ``node``'s graph for ``watch``'s peers: logs each peer that joined
+    (first seen, or back: from then on its departure counts); returns the peers lost now."""
+    lost = watch.observe(graph_nodes(node), time.monotonic())
+    for peer in watch.arrivals:
+        node.get_logger().info(f"peer {peer.value} {watch.nodes[peer]} is in the ROS graph: "
+                               f"the {watcher} ends an episode if it leaves")
+    return lost
+
+
 class GraphCheck:
     """A ``PeerWatch`` fed from ``node``'s graph, at most every ``period`` s however often
     it is asked: for a waiting loop rather than a timer (the evaluator)."""
@@ -68,5 +78,5 @@ class GraphCheck:
         now = time.monotonic()
         if force or now >= self._next:
             self._next = now + self.period
-            self._lost = self.watch.observe(graph_nodes(self.node), now)
+            self._lost = check_peers(self.node, self.watch, "evaluator")
         return self._lost

@@ -140,6 +140,9 @@ class PeerWatch:
             raise ValueError(f"grace={grace}: give a finite number of seconds >= 0")
         self.grace = grace
         self._peers: dict[Peer, _PeerState] = {}
+        # Peers the latest check found for the first time, or again after a miss: what the
+        # nodes log, so a log says from when a departure counts.
+        self.arrivals: list[Peer] = []
         for peer, node in nodes.items():
             self.require(peer, node)
 
@@ -174,8 +177,11 @@ class PeerWatch:
         """One graph check: ``present`` are the fully-qualified names of the nodes in the
         graph at ``now``. Returns the peers lost as of ``now`` (``lost``)."""
         names = set(present)
-        for state in self._peers.values():
+        self.arrivals = []
+        for peer, state in self._peers.items():
             if state.node in names:
+                if state.seen_at is None or state.missing_since is not None:
+                    self.arrivals.append(peer)
                 state.seen_at, state.missing_since = now, None
             elif state.seen_at is not None and state.missing_since is None:
                 state.missing_since = now
