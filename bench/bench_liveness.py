@@ -1,6 +1,7 @@
 """How soon the stack notices a node killed mid-episode (``bi3d.eval.liveness``).
 
     python bench/bench_liveness.py --trials 3
+    python bench/bench_liveness.py --graph-only --trials 5
 
 One stack of node processes (recorder, sim bridge, planner, policy) and an evaluator
 client (``StackClient``) in this process. Per trial and victim (policy, planner, recorder,
@@ -21,6 +22,12 @@ The sim bridge runs with ``recorder_node:=recorder`` (it does not watch the reco
 default), a step limit no episode reaches and the default 120 s step timeout. The policy
 is the tests' tiny hold-still policy (trained here, ~20-90 s) unless ``--checkpoint``;
 any policy works whose keyposes the planner can reach.
+
+``--graph-only``: what bounds it. A bare rclpy node process is killed with SIGKILL and the
+script measures how long it stays in this process's view of the ROS graph, once with the
+project's Fast DDS profile (participant lease 3 s) and once with the same profile without
+its lease settings (Fast DDS's default, 20 s): the lease the killed participant announced
+is what everyone waits out.
 """
 
 from __future__ import annotations
@@ -28,8 +35,10 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import re
 import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -127,6 +136,68 @@ def kill_once(client, listener: Listener, victim, code, seed: int, delay: float
     return status_at - killed, evaluated - killed, label
 
 
+VICTIM_NODE = r"""
+import rclpy
+from rclpy.node import Node
+rclpy.init()
+node = Node("liveness_victim", namespace="/bi3d")
+print("up", flush=True)
+rclpy.spin(node)
+"""
+
+
+def graph_departures(trials: int, profile: Path) -> list[float]:
+    """Seconds a SIGKILLed node whose participant uses ``profile`` stays in the graph."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from bi3d_ros.liveness import graph_nodes
+
+    context = Context()
+    rclpy.init(context=context)
+    observer = Node("liveness_observer", namespace="/bi3d", context=context)
+    env = {**os.environ, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+    out = []
+    try:
+        for _ in range(trials):
+            child = subprocess.Popen([sys.executable, "-c", VICTIM_NODE], env=env,
+                                     stdout=subprocess.PIPE, start_new_session=True)
+            try:
+                child.stdout.readline()
+                wait_for(lambda: "/bi3d/liveness_victim" in graph_nodes(observer), 60,
+                         "the victim in the graph")
+            finally:
+                os.killpg(child.pid, signal.SIGKILL)
+                child.wait(10)
+            killed = time.monotonic()
+            wait_for(lambda: "/bi3d/liveness_victim" not in graph_nodes(observer), 120,
+                     "the victim to leave the graph")
+            out.append(time.monotonic() - killed)
+    finally:
+        observer.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return out
+
+
+def graph_only(trials: int) -> int:
+    from bi3d_ros.dds import fastdds_profile_path
+
+    project = fastdds_profile_path()
+    default_lease = Path(tempfile.mkdtemp(prefix="bench_liveness_")) / "no_lease.xml"
+    default_lease.write_text(re.sub(r"\s*<builtin>.*?</builtin>", "", project.read_text(),
+                                    flags=re.S))
+    print(f"a SIGKILLed node's time in the ROS graph, {trials} trial(s) (median, min-max)")
+    print("| victim's Fast DDS profile | seconds in the graph after the kill |")
+    print("|---|---:|")
+    for label, profile in (("bi3d (lease 3 s)", project),
+                           ("bi3d without its lease (Fast DDS default)", default_lease)):
+        times = graph_departures(trials, profile)
+        print(f"| {label} | {statistics.median(times):.2f} ({min(times):.2f}-"
+              f"{max(times):.2f}) |", flush=True)
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -135,11 +206,16 @@ def main() -> int:
     parser.add_argument("--checkpoint", type=Path,
                         help="policy checkpoint (default: train the tests' hold-still policy)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the kill delays")
+    parser.add_argument("--graph-only", action="store_true",
+                        help="only how long a killed bare node stays in the ROS graph, with "
+                        "and without the project profile's lease")
     args = parser.parse_args()
 
     from bi3d_ros.dds import apply_isolated_run_defaults
 
     apply_isolated_run_defaults()
+    if args.graph_only:
+        return graph_only(args.trials)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
