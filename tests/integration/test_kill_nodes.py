@@ -93,6 +93,7 @@ def test_kill_9_mid_episode_ends_it_naming_the_node(tmp_path, checkpoint, victim
         os.killpg(node.pid, signal.SIGKILL)
         assert node.wait(10) == -signal.SIGKILL
         stdout, stderr = evaluator.communicate(timeout=180)
+        (tmp_path / "evaluate.log").write_text(stdout + stderr)  # for a person, after
     finally:
         if evaluator.poll() is None:
             evaluator.kill()

@@ -59,7 +59,7 @@ def test_a_seen_peer_is_lost_once_missing_for_the_grace_period():
     assert lost[0].episode_code is EpisodeErrorCode.POLICY_LOST
     assert lost[0].evaluator_code is EvaluatorErrorCode.POLICY_LOST
     assert "policy node /bi3d/policy left the ROS graph" in lost[0].describe("sim bridge")
-    assert "not seen by the sim bridge for 1.5 s" in lost[0].describe("sim bridge")
+    assert "(last in it 1.5 s before the sim bridge noticed)" in lost[0].describe("sim bridge")
     assert graph.check(5.0)[0].peer is Peer.POLICY  # stays lost while missing
 
 

@@ -118,8 +118,9 @@ class PeerLoss:
 
     def describe(self, watcher: str) -> str:
         """For people: which node, since when, seen by whom."""
-        return (f"the {self.peer.value} node {self.node} left the ROS graph: "
-                f"not seen by the {watcher} for {self.noticed - self.last_seen:.1f} s")
+        # Last *seen*, not died: a killed node stays in the graph until its lease runs out.
+        return (f"the {self.peer.value} node {self.node} left the ROS graph (last in it "
+                f"{self.noticed - self.last_seen:.1f} s before the {watcher} noticed)")
 
 
 @dataclass
