@@ -22,9 +22,10 @@ import sys
 import time
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.serialization import deserialize_message
 
-from bi3d.codes import EpisodeErrorCode, EpisodeState
+from bi3d.codes import EpisodeErrorCode, EpisodeState, RecorderEvent
 from bi3d.data import decode
 from bi3d.data.bags import bag_metadata, read_bag
 from bi3d.data.reindex import is_complete
@@ -45,9 +46,9 @@ STEP_TIMEOUT = 60.0
 # The hold-still policy runs several steps a second: no step limit may end the episode
 # before the kill.
 STEP_LIMIT = 1000
-# How long the episode runs past its first executed keypose before the kill: longer than
-# what a killed recorder may lose (flush_period 0.5 s + its timer's 0.25 s, see
-# test_recorder_crash.LOSS_BOUND), so the bag holds the episode's first step.
+# How long the episode runs, once the recorder reported writing the status of step 2,
+# before the kill: longer than what a killed recorder may lose (flush_period 0.5 s + its
+# timer's 0.25 s, see test_recorder_crash.LOSS_BOUND), so the bag holds the first step.
 RECORDED = 1.5  # s
 EXPECTED = {
     "policy": EpisodeErrorCode.POLICY_LOST,
@@ -55,6 +56,13 @@ EXPECTED = {
     "sim_bridge": EpisodeErrorCode.SIM_BRIDGE_LOST,
     "recorder": EpisodeErrorCode.RECORDER_LOST,
 }
+
+
+def _recorded_step(probe: TopicProbe) -> int:
+    """The latest step whose episode_status the recorder reported writing (-1: none)."""
+    reports = [conv.recorder_report_from_msg(m) for m in probe.messages(topics.RECORDER_STATUS)]
+    return max((r.step for r in reports
+                if r is not None and r.event == RecorderEvent.STATUS_RECORDED), default=-1)
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +82,7 @@ def test_kill_9_mid_episode_ends_it_naming_the_node(tmp_path, checkpoint, victim
     probe = TopicProbe("kill_watcher")
     probe.subscribe(Observation, topics.OBSERVATION, qos.OBSERVATION)
     probe.subscribe(EpisodeStatus, topics.EPISODE_STATUS, qos.STATUS_RECORDER)
+    probe.subscribe(DiagnosticStatus, topics.RECORDER_STATUS, qos.STATUS_RECORDER)
     out = tmp_path / "eval"
     evaluator = subprocess.Popen(
         [sys.executable, "-m", "bi3d_ros.tools.evaluate", "--tasks", TASK, "--episodes", "2",
@@ -81,11 +90,12 @@ def test_kill_9_mid_episode_ends_it_naming_the_node(tmp_path, checkpoint, victim
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     node = stack.nodes[victim]
     try:
-        # An observation at step >= 1: keypose 0 was published, planned and executed.
-        # RECORDED s later (the episode runs on), kill the victim, hard, wherever the step
-        # is then: in the policy, the planner or the sim.
-        wait_until(lambda: any(o.step >= 1 for o in probe.messages(topics.OBSERVATION))
-                   or evaluator.poll() is not None, 180, "the first executed keypose")
+        # The recorder wrote the status of step 2: keypose 0 and 1 were published, planned
+        # and executed, and the recorder is not behind (a loaded machine can hold it back
+        # for seconds). RECORDED s later (the episode runs on), kill the victim, hard,
+        # wherever the step is then: in the policy, the planner or the sim.
+        wait_until(lambda: _recorded_step(probe) >= 2 or evaluator.poll() is not None, 180,
+                   "the recorder writing step 2")
         time.sleep(RECORDED)
         assert evaluator.poll() is None, evaluator.communicate()
         observed = probe.messages(topics.OBSERVATION)
