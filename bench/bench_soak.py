@@ -118,7 +118,7 @@ def main() -> int:
     short = []
     bags = {p.name: p for p in (workdir / "bags").iterdir() if p.is_dir()}
     for episode_id, steps in rows:
-        bag = next((p for name, p in bags.items() if episode_id and episode_id in name), None)
+        bag = bags.get(episode_id or "")  # a bag folder is named by its episode id
         if bag is None:
             short.append((episode_id, "no bag"))
             continue
