@@ -1,6 +1,7 @@
 """Bi3D Diffuser Actor benchmark: per-keypose latency with the paper's 100-step DDPM sampler
-and the fast samplers (DDIM, flow matching) in one run, what scene tokens in the loop and a
-proprioception history add to a DDIM keypose, and training iterations per second.
+and the fast samplers (DDIM, flow matching) in one run, what scene tokens in the loop, a
+proprioception history and language FiLM add to a DDIM keypose, and training iterations per
+second.
 
     PYTHONPATH=src .venv/bin/python bench/bench_policy.py --preset cpu --threads 1
     python bench/bench_policy.py --checkpoint checkpoints/bi3d_peract2_cpu.pt --bag DEMO_BAG
@@ -90,18 +91,23 @@ def main() -> None:
     t = _time(lambda: flow_policy.predict_batch([obs], "flow", args.fast_steps), args.repeats)
     rows.append(("predict(), flow matching", args.fast_steps, statistics.median(t)))
     # What the issue's architecture options cost per keypose (DDIM, same shapes otherwise).
-    for what, key, value in (
+    variants = [
         (f"predict(), ddim, {args.loop_tokens} scene tokens in the loop",
-         "scene_tokens_in_loop", args.loop_tokens),
-        ("predict(), ddim, proprioception history 3", "proprio_history", 3),
-    ):
+         "denoiser", "scene_tokens_in_loop", args.loop_tokens),
+        ("predict(), ddim, proprioception history 3", "denoiser", "proprio_history", 3),
+    ]
+    if cfg.vision.backbone == "small_cnn":  # FiLM needs a backbone that is not frozen
+        variants.append(("predict(), ddim, language FiLM", "vision", "language_film", True))
+    costs = {}
+    for what, section, key, value in variants:
         variant = PolicyConfig.from_dict(cfg.to_dict())
-        setattr(variant.denoiser, key, value)
+        setattr(getattr(variant, section), key, value)
         variant_policy = Bi3DPolicy(variant, language_encoder=policy.language)
         variant_policy.fit_stats(ds)
         t = _time(lambda vp=variant_policy: vp.predict_batch([obs], "ddim", args.fast_steps),
                   args.repeats)
         rows.append((what, args.fast_steps, statistics.median(t)))
+        costs[key] = statistics.median(t)
 
     # Training: batch of the preset's size, rescale augmentation on, bf16 backbone.
     tc = cfg.training
@@ -133,8 +139,10 @@ def main() -> None:
         print(f"| {name} | {steps} | {sec * 1000:.1f} | {1 / sec:.1f} |")
     print(f"\nspeed-up over 100-step DDPM: DDIM-{args.fast_steps} {ddpm / ddim:.1f}x, "
           f"flow-{args.fast_steps} {ddpm / flow:.1f}x")
-    print(f"cost over plain DDIM-{args.fast_steps}: scene tokens in the loop "
-          f"{rows[4][2] / ddim:.2f}x, proprioception history {rows[5][2] / ddim:.2f}x")
+    names = {"scene_tokens_in_loop": "scene tokens in the loop",
+             "proprio_history": "proprioception history", "language_film": "language FiLM"}
+    print(f"cost over plain DDIM-{args.fast_steps}: "
+          + ", ".join(f"{names[k]} {v / ddim:.2f}x" for k, v in costs.items()))
     print(f"training: batch {tc.batch_size}, {train_t * 1000:.0f} ms/iteration, "
           f"{1 / train_t:.2f} it/s")
 

@@ -41,6 +41,9 @@ class VisionConfig:
     scene_bounds: tuple[float, ...] = (-0.3, -1.0, 0.55, 1.5, 1.0, 1.8)
     bf16_backbone: bool = True  # bf16 autocast for the convolutions (AMX: 1.6-2.5x on CPU)
     cache_frozen_features: bool = True  # mobilenet_v2 only: features cached per sample
+    # small_cnn only: FiLM every stage by the instruction (RT-1's FiLM-EfficientNet), so the
+    # pixels of the object the instruction names can stand out before any attention.
+    language_film: bool = False
 
     def __post_init__(self) -> None:
         self.cameras = tuple(self.cameras)
@@ -59,6 +62,11 @@ class VisionConfig:
             f"vision.backbone={self.backbone!r}: choose 'small_cnn' or 'mobilenet_v2'",
         )
         _check(self.backbone_channels >= 8, "vision.backbone_channels must be >= 8")
+        _check(
+            not self.language_film or self.backbone == "small_cnn",
+            "vision.language_film needs backbone 'small_cnn' (a frozen backbone's cached "
+            "features cannot depend on the instruction)",
+        )
         n_feat = len(self.cameras) * (self.image_size // 8) ** 2
         _check(
             1 <= self.context_tokens <= n_feat,

@@ -44,6 +44,13 @@ def _mlp(cin: int, dim: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(cin, dim), nn.GELU(), nn.Linear(dim, dim))
 
 
+def _mean_over_tokens(lang: Tensor, mask: Tensor) -> Tensor:
+    """lang (B, L, E), mask (B, L) bool -> (B, E): the instruction's mean token embedding
+    (MiniLM's own sentence embedding), the FiLM conditioning of ``vision.language_film``."""
+    m = mask.unsqueeze(-1).to(lang.dtype)
+    return (lang * m).sum(1) / m.sum(1).clamp(min=1.0)
+
+
 @dataclass
 class Context:
     """Everything the denoiser reuses across steps for one batch of observations."""
@@ -65,7 +72,7 @@ class Bi3DDiffuserActor(nn.Module):
         d = cfg.denoiser
         D, A = d.width, cfg.num_arms
         self.num_arms = A
-        self.encoder = SceneEncoder(cfg.vision, D)
+        self.encoder = SceneEncoder(cfg.vision, D, cfg.language.embed_dim)
         self.lang_proj = nn.Sequential(nn.Linear(cfg.language.embed_dim, D), nn.LayerNorm(D))
         self.context_layers = nn.ModuleList(
             ContextLayer(D, d.heads, d.ffn_mult, d.dropout) for _ in range(d.context_layers)
@@ -131,6 +138,8 @@ class Bi3DDiffuserActor(nn.Module):
             batch["cam_to_world"],
             augment_scales=batch.get("augment_scales"),
             cache_keys=batch.get("keys"),
+            film=_mean_over_tokens(batch["lang"], batch["lang_mask"])
+            if self.cfg.vision.language_film else None,
         )
         lang = self.lang_proj(batch["lang"])
         lang_mask = batch["lang_mask"]

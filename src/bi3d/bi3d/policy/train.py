@@ -253,6 +253,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--warmup", type=int, help="linear learning-rate warm-up, iterations")
     p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
     p.add_argument("--language", choices=["minilm", "hash"])
+    p.add_argument("--language-film", action="store_true", default=None,
+                   help="FiLM every small_cnn stage by the instruction (RT-1), so colour words "
+                        "can pick pixels before attention")
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--keep-every", type=int,
                    help="also keep checkpoint_<iteration>.pt every N iterations (curves)")
@@ -291,7 +294,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 # Flags that only Bi3D Diffuser Actor has (diffusion and its point-token vision), and the
 # ones only the voxel policies have.
 BI3D_ONLY = ("objective", "prediction", "backbone", "scene_bounds", "context_tokens",
-             "sampler_steps", "proprio_history", "scene_tokens_in_loop")
+             "sampler_steps", "proprio_history", "scene_tokens_in_loop", "language_film")
 PERACT_ONLY = ("voxel_bounds",)
 
 
@@ -366,6 +369,8 @@ def _config_from_args(args: argparse.Namespace) -> PolicyConfig | PerActConfig:
         cfg_dict["denoiser"]["scene_tokens_in_loop"] = args.scene_tokens_in_loop
     if args.backbone:
         cfg_dict["vision"]["backbone"] = args.backbone
+    if args.language_film:
+        cfg_dict["vision"]["language_film"] = True
     return PolicyConfig.from_dict(cfg_dict)
 
 

@@ -22,9 +22,17 @@ STRIDE = 8
 
 
 class SmallCNN(nn.Module):
-    """A from-scratch backbone: three stride-2 stages to 1/8 resolution."""
+    """A from-scratch backbone: three stride-2 stages to 1/8 resolution.
 
-    def __init__(self, out_channels: int) -> None:
+    With ``film_dim`` set, each stage's output is FiLM-modulated by a conditioning vector
+    (B, film_dim), the instruction's, before its last activation (RT-1's FiLM-EfficientNet).
+    The generators start at zero, so training starts from the unconditioned network.
+    """
+
+    STAGE_LAYERS = 6  # conv, norm, act, conv, norm, act
+    FILM_AFTER = 4  # the stage's second norm: modulate what the last activation sees
+
+    def __init__(self, out_channels: int, film_dim: int | None = None) -> None:
         super().__init__()
         chans = (3, 32, 48, out_channels)
         layers: list[nn.Module] = []
@@ -39,10 +47,27 @@ class SmallCNN(nn.Module):
             ]
         self.net = nn.Sequential(*layers)
         self.out_channels = out_channels
+        self.film: nn.ModuleList | None = None
+        if film_dim is not None:
+            self.film = nn.ModuleList(nn.Linear(film_dim, 2 * c) for c in chans[1:])
+            for gen in self.film:
+                nn.init.zeros_(gen.weight)
+                nn.init.zeros_(gen.bias)
 
-    def forward(self, rgb: Tensor) -> Tensor:
-        """rgb (B, 3, H, W) in [0, 1] -> (B, C, H/8, W/8)."""
-        return self.net(rgb * 2 - 1)
+    def forward(self, rgb: Tensor, film: Tensor | None = None) -> Tensor:
+        """rgb (B, 3, H, W) in [0, 1], film (B, film_dim) -> (B, C, H/8, W/8)."""
+        x = rgb * 2 - 1
+        if self.film is None:
+            return self.net(x)
+        if film is None:
+            raise ValueError("this backbone is FiLM-conditioned: pass the conditioning vector")
+        for i, layer in enumerate(self.net):
+            x = layer(x)
+            stage, j = divmod(i, self.STAGE_LAYERS)
+            if j == self.FILM_AFTER:
+                gamma, beta = self.film[stage](film.to(x.dtype)).chunk(2, dim=-1)
+                x = x * (1 + gamma[:, :, None, None]) + beta[:, :, None, None]
+        return x
 
 
 class FrozenMobileNet(nn.Module):
@@ -94,11 +119,14 @@ def rescale_maps(
 class SceneEncoder(nn.Module):
     """Batch of RGB-D views -> context tokens (B, P, D) with world positions (B, P, 3)."""
 
-    def __init__(self, cfg: VisionConfig, width: int) -> None:
+    def __init__(self, cfg: VisionConfig, width: int, language_dim: int | None = None) -> None:
         super().__init__()
         self.cfg = cfg
+        if cfg.language_film and language_dim is None:
+            raise ValueError("vision.language_film needs the language embedding width")
         if cfg.backbone == "small_cnn":
-            self.backbone: nn.Module = SmallCNN(cfg.backbone_channels)
+            film_dim = language_dim if cfg.language_film else None
+            self.backbone: nn.Module = SmallCNN(cfg.backbone_channels, film_dim)
         else:
             self.backbone = FrozenMobileNet()
         self.frozen = cfg.backbone == "mobilenet_v2"
@@ -110,14 +138,19 @@ class SceneEncoder(nn.Module):
     def clear_cache(self) -> None:
         self._feature_cache.clear()
 
-    def _features(self, rgb: Tensor, keys: list[str] | None) -> Tensor:
-        """rgb (B, N, 3, H, W) float -> (B, N, C, h, w)."""
+    def _features(
+        self, rgb: Tensor, keys: list[str] | None, film: Tensor | None = None
+    ) -> Tensor:
+        """rgb (B, N, 3, H, W) float, film (B, E) or None -> (B, N, C, h, w)."""
         B, N = rgb.shape[:2]
         use_cache = self.frozen and self.cfg.cache_frozen_features and keys is not None
         if use_cache and all(k in self._feature_cache for k in keys):
             return torch.stack([self._feature_cache[k] for k in keys]).to(rgb.device).float()
         with torch.autocast(rgb.device.type, torch.bfloat16, enabled=self.cfg.bf16_backbone):
-            feats = self.backbone(rgb.flatten(0, 1))
+            if self.cfg.language_film:  # every camera of a sample gets its instruction's FiLM
+                feats = self.backbone(rgb.flatten(0, 1), film.repeat_interleave(N, dim=0))
+            else:
+                feats = self.backbone(rgb.flatten(0, 1))
         feats = feats.float().unflatten(0, (B, N))
         if use_cache:
             for k, f in zip(keys, feats, strict=True):
@@ -132,9 +165,11 @@ class SceneEncoder(nn.Module):
         cam_to_world: Tensor,
         augment_scales: list[float] | None = None,
         cache_keys: list[str] | None = None,
+        film: Tensor | None = None,
     ) -> tuple[Tensor, Tensor, Tensor]:
         """rgb (B, N, 3, H, W) uint8 or [0, 1] float; depth (B, N, H, W) m;
-        intrinsics (B, N, 3, 3); cam_to_world (B, N, 4, 4).
+        intrinsics (B, N, 3, 3); cam_to_world (B, N, 4, 4); film (B, E), the instruction's
+        pooled embedding (``vision.language_film`` only).
 
         Returns tokens (B, P, D), positions (B, P, 3) world m, valid (B, P) bool.
         ``augment_scales`` (one per sample, 1.0 = none) turns on the rescale augmentation.
@@ -153,7 +188,9 @@ class SceneEncoder(nn.Module):
             rgb = torch.stack([p[0] for p in pairs])
             xyz = torch.stack([p[1] for p in pairs])
             depth_ok = torch.stack([p[2][:, 0] > 0.5 for p in pairs])
-        feats = self._features(rgb, None if augment and not self.frozen else cache_keys)
+        if self.cfg.language_film and film is None:
+            raise ValueError("vision.language_film is on: pass the instruction's embedding")
+        feats = self._features(rgb, None if augment and not self.frozen else cache_keys, film)
         pts = subsample_points(xyz, STRIDE, self.cfg.depth_pooling)  # (B, N, 3, h, w)
         ok = depth_ok[..., STRIDE // 2 :: STRIDE, STRIDE // 2 :: STRIDE]
         if augment and self.frozen:  # cached features: zoom the feature and point maps
