@@ -98,3 +98,19 @@ def test_offline_eval_runs_a_peract2_checkpoint_with_both_metrics(tmp_path):
     assert summary["overall"]["both_arms_within_voxels"] <= 0.5
     assert "both arms within" in (out / "offline.md").read_text().split("voxels |")[1]
     assert len(list(out.glob("prediction_synthetic_boxes_*.png"))) == 1  # with its Q-volume
+
+
+def test_scores_that_know_their_step_are_also_summarised_per_step():
+    target = _kp([0.5, 0.2, 1.0], [0.5, -0.2, 1.0])
+    # Step 0 misses by 30 cm (the wrong object), step 1 is on the target.
+    first = score_keypose("lift_ball", _kp([0.5, 0.5, 1.0], [0.5, 0.1, 1.0]), target, step=0)
+    second = score_keypose("lift_ball", target, target, step=1)
+    summary = summarize_scores([first, second])
+    steps = summary["steps"]["lift_ball"]
+    assert steps["0"]["within_threshold"] == 0.0 and steps["1"]["within_threshold"] == 1.0
+    assert steps["0"]["position_error_median_m"] == pytest.approx(0.3)
+    text = markdown_scores(summary, "t")
+    assert "| lift_ball | 0 | 1 | 0% | 0% | 30.0 |" in text
+    assert "| lift_ball | 1 | 1 | 100% | 100% | 0.0 |" in text
+    # Scores without a step (older callers) add no per-step table.
+    assert "steps" not in summarize_scores([score_keypose("t", target, target)])

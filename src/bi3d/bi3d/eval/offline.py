@@ -3,7 +3,8 @@
 Per arm and keypose: position error (m), rotation error (deg, geodesic), gripper state
 right or wrong; a keypose arm counts as a success when its translation is within
 ``threshold`` of the ground truth (the VLMbench-style criterion). Reported per task and
-overall.
+overall, and per task and keypose step: the step a policy misses (e.g. the first, where it
+must pick the object the instruction names) is where to look.
 
 The voxel criterion of the VLMbench re-implementation of PerAct: a keypose arm is right
 when its translation is within ``voxel_threshold`` voxels of the demonstration (5.2 at
@@ -32,6 +33,7 @@ class KeyposeScore:
     rotation_error_deg: np.ndarray  # (A,)
     gripper_correct: np.ndarray  # (A,) bool
     voxel_error: np.ndarray | None = None  # (A,) translation error in voxels, if scored
+    step: int | None = None  # the keypose's step in its episode, if known
 
 
 def voxel_edges(volume: tuple[float, ...], grid: int = 100) -> np.ndarray:
@@ -46,16 +48,17 @@ def voxel_edges(volume: tuple[float, ...], grid: int = 100) -> np.ndarray:
 
 def score_keypose(task: str, predicted: BimanualKeyposeData, target: BimanualKeyposeData,
                   arms: tuple[int, ...] = (0, 1),
-                  voxel_size: np.ndarray | None = None) -> KeyposeScore:
+                  voxel_size: np.ndarray | None = None, step: int | None = None) -> KeyposeScore:
     """Errors of the arms in ``arms`` (both by default; (0,) for a left-only policy);
-    with ``voxel_size`` (3,) m (``voxel_edges``) also the translation error in voxels."""
+    with ``voxel_size`` (3,) m (``voxel_edges``) also the translation error in voxels.
+    ``step`` (the keypose's step in its episode) files the score under its step too."""
     delta = np.array([predicted.poses[a].position - target.poses[a].position for a in arms])
     pos = np.linalg.norm(delta, axis=-1)
     vox = None if voxel_size is None else np.linalg.norm(delta / voxel_size, axis=-1)
     rot = np.degrees([float(quaternion_angle(predicted.poses[a].orientation_xyzw,
                                              target.poses[a].orientation_xyzw)) for a in arms])
     grip = np.array([predicted.gripper_open[a] == target.gripper_open[a] for a in arms])
-    return KeyposeScore(task, pos, np.asarray(rot), grip, vox)
+    return KeyposeScore(task, pos, np.asarray(rot), grip, vox, step)
 
 
 def _stats(scores: list[KeyposeScore], threshold: float,
@@ -85,9 +88,10 @@ def _stats(scores: list[KeyposeScore], threshold: float,
 
 def summarize_scores(scores: list[KeyposeScore], threshold: float = 0.05,
                      voxel_threshold: float | None = None) -> dict:
-    """``{"threshold_m", "overall": {...}, "tasks": {task: {...}}}``; with
-    ``voxel_threshold`` (voxels; every score needs its ``voxel_error``) also
-    ``"voxel_threshold"`` and each group's ``within_voxels`` / ``both_arms_within_voxels``."""
+    """``{"threshold_m", "overall": {...}, "tasks": {task: {...}}}``, and where scores know
+    their step, ``"steps": {task: {step: {...}}}``; with ``voxel_threshold`` (voxels; every
+    score needs its ``voxel_error``) also ``"voxel_threshold"`` and each group's
+    ``within_voxels`` / ``both_arms_within_voxels``."""
     if not scores:
         raise ValueError("no keyposes to score")
     if voxel_threshold is not None and any(s.voxel_error is None for s in scores):
@@ -100,6 +104,15 @@ def summarize_scores(scores: list[KeyposeScore], threshold: float = 0.05,
         "overall": _stats(scores, threshold, voxel_threshold),
         "tasks": {t: _stats(v, threshold, voxel_threshold) for t, v in sorted(by_task.items())},
     }
+    by_step: dict[str, dict[int, list[KeyposeScore]]] = defaultdict(lambda: defaultdict(list))
+    for s in scores:
+        if s.step is not None:
+            by_step[s.task][s.step].append(s)
+    if by_step:
+        summary["steps"] = {
+            t: {str(k): _stats(v, threshold, voxel_threshold) for k, v in sorted(steps.items())}
+            for t, steps in sorted(by_step.items())
+        }
     if voxel_threshold is not None:
         summary["voxel_threshold"] = voxel_threshold
     return summary
@@ -122,4 +135,14 @@ def markdown_scores(summary: dict, title: str) -> str:
             f"{100 * s['both_arms_within_threshold']:.0f}% | "
             f"{100 * s['position_error_median_m']:.1f} | {s['rotation_error_median_deg']:.1f} | "
             f"{100 * s['gripper_accuracy']:.0f}% |" + vox)
+    if "steps" in summary:
+        lines += ["", "By keypose step (step k answers the episode's k-th observation):", "",
+                  f"| task | step | keyposes | within {th * 100:.0f} cm | both arms within | "
+                  "pos err median (cm) |", "|---|---:|---:|---:|---:|---:|"]
+        for task, steps in summary["steps"].items():
+            for step, s in steps.items():
+                lines.append(
+                    f"| {task} | {step} | {s['keyposes']} | {100 * s['within_threshold']:.0f}% | "
+                    f"{100 * s['both_arms_within_threshold']:.0f}% | "
+                    f"{100 * s['position_error_median_m']:.1f} |")
     return "\n".join(lines) + "\n"

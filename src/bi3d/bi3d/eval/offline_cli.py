@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         for obs, recorded in read_episode_samples(bag):
             predicted = policy.predict(obs)
             scores.append(score_keypose(obs.task, predicted, recorded,
-                                        scored_arms(obs.task, arms), edges))
+                                        scored_arms(obs.task, arms), edges, obs.step))
             # One picture per task (at step 1, where the hands reach the object) up to N.
             if obs.step == 1 and obs.task not in pictured and len(pictured) < args.pictures:
                 pictured.add(obs.task)
