@@ -1,7 +1,7 @@
 """Bi3D Diffuser Actor benchmark: per-keypose latency with the paper's 100-step DDPM sampler
 and the fast samplers (DDIM, flow matching) in one run, what scene tokens in the loop, a
-proprioception history and language FiLM add to a DDIM keypose, and training iterations per
-second.
+proprioception history, a scene position embedding and language FiLM add to a DDIM
+keypose, and training iterations per second.
 
     PYTHONPATH=src .venv/bin/python bench/bench_policy.py --preset cpu --threads 1
     python bench/bench_policy.py --checkpoint checkpoints/bi3d_peract2_cpu.pt --bag DEMO_BAG
@@ -95,6 +95,8 @@ def main() -> None:
         (f"predict(), ddim, {args.loop_tokens} scene tokens in the loop",
          "denoiser", "scene_tokens_in_loop", args.loop_tokens),
         ("predict(), ddim, proprioception history 3", "denoiser", "proprio_history", 3),
+        ("predict(), ddim, scene position embedding", "denoiser", "scene_position_embedding",
+         True),
     ]
     if cfg.vision.backbone == "small_cnn":  # FiLM needs a backbone that is not frozen
         variants.append(("predict(), ddim, language FiLM", "vision", "language_film", True))
@@ -140,7 +142,8 @@ def main() -> None:
     print(f"\nspeed-up over 100-step DDPM: DDIM-{args.fast_steps} {ddpm / ddim:.1f}x, "
           f"flow-{args.fast_steps} {ddpm / flow:.1f}x")
     names = {"scene_tokens_in_loop": "scene tokens in the loop",
-             "proprio_history": "proprioception history", "language_film": "language FiLM"}
+             "proprio_history": "proprioception history", "language_film": "language FiLM",
+             "scene_position_embedding": "scene position embedding"}
     print(f"cost over plain DDIM-{args.fast_steps}: "
           + ", ".join(f"{names[k]} {v / ddim:.2f}x" for k, v in costs.items()))
     print(f"training: batch {tc.batch_size}, {train_t * 1000:.0f} ms/iteration, "

@@ -127,6 +127,11 @@ class DenoiserConfig:
     # rather than only cross-attended as a frozen context. 0: arms alone. Each step then
     # costs attention and FFN over A + N tokens instead of A (bench/bench_policy.py).
     scene_tokens_in_loop: int = 0
+    # Scene tokens also carry an embedding of their own world position (normalised to the
+    # scene box). RoPE only shapes the attention weights, so the values an arm token reads
+    # say *what* it attends to, not *where* that is. At the first keypose, with the hands
+    # still at home, the target's position has to come from the scene itself.
+    scene_position_embedding: bool = False
 
     def __post_init__(self) -> None:
         _check(

@@ -87,6 +87,7 @@ class Bi3DDiffuserActor(nn.Module):
                               else None)
         # Marks the scene tokens that take part in the denoising steps.
         self.loop_embed = nn.Parameter(torch.zeros(D)) if d.scene_tokens_in_loop else None
+        self.point_embed = _mlp(3, D) if d.scene_position_embedding else None
         self.proprio_cond = nn.Linear(A * D, D)
         self.pose_embed = _mlp(3 + 6, D)
         self.time_embed = _mlp(D, D)
@@ -120,6 +121,12 @@ class Bi3DDiffuserActor(nn.Module):
                 "training set before training, or load a checkpoint that contains them"
             )
 
+    def _normalize_scene(self, points: Tensor) -> Tensor:
+        """World points (..., 3) -> the scene box mapped to [-1, 1], clamped to [-1.5, 1.5]
+        (padding points sit at the origin, which may be outside the box)."""
+        b = self.encoder.scene_bounds
+        return (2 * (points - b[:3]) / (b[3:] - b[:3]) - 1).clamp(-1.5, 1.5)
+
     def normalize_pos(self, pos: Tensor) -> Tensor:
         lo, hi = self.pos_bounds[:, 0], self.pos_bounds[:, 1]
         return 2 * (pos - lo) / (hi - lo) - 1
@@ -141,6 +148,8 @@ class Bi3DDiffuserActor(nn.Module):
             film=_mean_over_tokens(batch["lang"], batch["lang_mask"])
             if self.cfg.vision.language_film else None,
         )
+        if self.point_embed is not None:  # where each token is, in its value too
+            tokens = tokens + self.point_embed(self._normalize_scene(points))
         lang = self.lang_proj(batch["lang"])
         lang_mask = batch["lang_mask"]
         rotary = self.rope(points)

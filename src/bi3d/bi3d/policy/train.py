@@ -278,6 +278,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--scene-tokens-in-loop", type=int, metavar="N",
                    help="the first N context tokens self-attend with the arm tokens at "
                         "every denoising step (3D Diffuser Actor)")
+    p.add_argument("--scene-position-embedding", action="store_true", default=None,
+                   help="scene tokens also carry an embedding of their world position, so "
+                        "attention can read where the attended object is")
     p.add_argument("--sampler-steps", type=int,
                    help="DDIM / flow denoising steps at inference (3DFA: 5 flow steps)")
     p.add_argument("--cameras", nargs="+", choices=CAMERA_NAMES,
@@ -294,7 +297,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 # Flags that only Bi3D Diffuser Actor has (diffusion and its point-token vision), and the
 # ones only the voxel policies have.
 BI3D_ONLY = ("objective", "prediction", "backbone", "scene_bounds", "context_tokens",
-             "sampler_steps", "proprio_history", "scene_tokens_in_loop", "language_film")
+             "sampler_steps", "proprio_history", "scene_tokens_in_loop", "language_film",
+             "scene_position_embedding")
 PERACT_ONLY = ("voxel_bounds",)
 
 
@@ -371,6 +375,8 @@ def _config_from_args(args: argparse.Namespace) -> PolicyConfig | PerActConfig:
         cfg_dict["vision"]["backbone"] = args.backbone
     if args.language_film:
         cfg_dict["vision"]["language_film"] = True
+    if args.scene_position_embedding:
+        cfg_dict["denoiser"]["scene_position_embedding"] = True
     return PolicyConfig.from_dict(cfg_dict)
 
 
