@@ -40,6 +40,22 @@ def tiny_config(**diffusion) -> PolicyConfig:
     )
 
 
+def train_save_load(cfg: PolicyConfig, samples, path, iterations: int = 3):
+    """Train ``cfg`` for a few iterations, save to ``path``, load it back, predict once:
+    (trained policy, loaded policy, the loaded policy's keypose for the first sample)."""
+    import dataclasses
+
+    from bi3d.policy.policy import Bi3DPolicy
+    from bi3d.policy.train import train
+
+    cfg = dataclasses.replace(cfg, training=dataclasses.replace(cfg.training,
+                                                                iterations=iterations))
+    policy = Bi3DPolicy(cfg)
+    train(policy, samples, progress=False)
+    loaded = Bi3DPolicy.load(policy.save(path))
+    return policy, loaded, loaded.predict(samples[0][0])
+
+
 @pytest.fixture(scope="session")
 def tiny_samples():
     return make_samples(4, seed=0, image_size=64, cameras=TINY_CAMERAS)

@@ -14,10 +14,9 @@ import torch
 from bi3d.policy.config import ConfigError, PolicyConfig, VisionConfig
 from bi3d.policy.policy import Bi3DPolicy
 from bi3d.policy.train import main as train_main
-from bi3d.policy.train import train
 from bi3d.policy.vision import SmallCNN
 
-from .conftest import tiny_config
+from .conftest import tiny_config, train_save_load
 
 E = 16  # conditioning width of the backbone-level tests
 
@@ -66,16 +65,11 @@ def test_without_film_the_backbone_has_no_generators_and_old_configs_load():
 
 
 def test_a_filmed_policy_trains_saves_loads_and_predicts(tiny_samples, tmp_path):
-    cfg = _with_film()
-    cfg = dataclasses.replace(cfg, training=dataclasses.replace(cfg.training, iterations=3))
-    policy = Bi3DPolicy(cfg)
-    train(policy, tiny_samples, progress=False)
-    loaded = Bi3DPolicy.load(policy.save(tmp_path / "film.pt"))
+    policy, loaded, kp = train_save_load(_with_film(), tiny_samples, tmp_path / "film.pt")
     assert loaded.cfg.vision.language_film
     for gen, trained in zip(loaded.model.encoder.backbone.film,
                             policy.model.encoder.backbone.film, strict=True):
         assert torch.equal(gen.weight, trained.weight)
-    kp = loaded.predict(tiny_samples[0][0])
     assert torch.isfinite(torch.as_tensor(kp.poses[1].position)).all()
 
 

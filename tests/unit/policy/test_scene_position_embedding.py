@@ -12,9 +12,8 @@ import torch
 from bi3d.policy.config import PolicyConfig
 from bi3d.policy.policy import Bi3DPolicy
 from bi3d.policy.train import main as train_main
-from bi3d.policy.train import train
 
-from .conftest import tiny_config
+from .conftest import tiny_config, train_save_load
 
 
 def _with_embedding():
@@ -67,14 +66,9 @@ def test_old_configs_load_without_it():
 
 
 def test_a_policy_with_it_trains_saves_loads_and_predicts(tiny_samples, tmp_path):
-    cfg = _with_embedding()
-    cfg = dataclasses.replace(cfg, training=dataclasses.replace(cfg.training, iterations=3))
-    policy = Bi3DPolicy(cfg)
-    train(policy, tiny_samples, progress=False)
-    loaded = Bi3DPolicy.load(policy.save(tmp_path / "pos.pt"))
+    policy, loaded, kp = train_save_load(_with_embedding(), tiny_samples, tmp_path / "pos.pt")
     assert loaded.cfg.denoiser.scene_position_embedding
     assert torch.equal(loaded.model.point_embed[0].weight, policy.model.point_embed[0].weight)
-    kp = loaded.predict(tiny_samples[0][0])
     assert torch.isfinite(torch.as_tensor(kp.poses[1].position)).all()
 
 
