@@ -254,8 +254,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
     p.add_argument("--language", choices=["minilm", "hash"])
     p.add_argument("--language-film", action="store_true", default=None,
-                   help="FiLM every small_cnn stage by the instruction (RT-1), so colour words "
-                        "can pick pixels before attention")
+                   help="FiLM every small_cnn stage by the instruction's mean embedding "
+                        "(RT-1's FiLM-EfficientNet)")
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--keep-every", type=int,
                    help="also keep checkpoint_<iteration>.pt every N iterations (curves)")
