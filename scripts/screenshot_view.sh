@@ -74,7 +74,7 @@ def alive():
 ok = wait_for_port(web, 120, alive=alive) and wait_for_port(grpc, 30, alive=alive)
 sys.exit(0 if ok else 1)
 EOF
-url="$(python -c "from bi3d.view.rerun_bag import web_url; print(web_url($web_port, $grpc_port))")"
+url="$(python -c "from bi3d.view.web_server import web_url; print(web_url($web_port, $grpc_port))")"
 log "bag $BAG -> $url"
 python -m bi3d.view.screenshot "$url" --out "$OUT" --size "$SIZE"
 log "wrote $OUT"

@@ -3,10 +3,12 @@ chromedriver are installed) the served page draws the episode in a real browser.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
+import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -36,34 +38,51 @@ def _listening(port: int) -> list[str]:
     return out
 
 
-@pytest.fixture(scope="module")
-def served(synthetic_bag: SyntheticBag, tmp_path_factory: pytest.TempPathFactory
-           ) -> Iterator[tuple[int, int]]:
-    """``bi3d_view BAG --web`` running, with a private Rerun config (analytics off)."""
+def _start_viewer(bag: Path, home: Path) -> tuple[subprocess.Popen, int, int, Path]:
+    """``bi3d_view BAG --web`` with a private Rerun config (analytics off), serving once
+    both its ports accept connections: (process, web port, gRPC port, its log)."""
     web, grpc = free_port(), free_port()
-    home = tmp_path_factory.mktemp("rerun_home")
     env = {**os.environ, "XDG_CONFIG_HOME": str(home / "config"),
            "XDG_DATA_HOME": str(home / "data")}
     subprocess.run([sys.executable, "-m", "rerun_cli", "analytics", "disable"], env=env,
                    capture_output=True, check=False)
-    log = open(home / "viewer.log", "w")  # noqa: SIM115  closed below
-    proc = subprocess.Popen([sys.executable, "-m", "bi3d.view.rerun_bag",
-                             str(synthetic_bag.path), "--web", "--web-port", str(web),
-                             "--grpc-port", str(grpc)], env=env, stdout=log,
-                            stderr=subprocess.STDOUT)
+    log = home / "viewer.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "bi3d.view.rerun_bag", str(bag),
+                                 "--web", "--web-port", str(web), "--grpc-port", str(grpc)],
+                                env=env, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    up = (wait_for_port(web, 120, alive=lambda: proc.poll() is None)
+          and wait_for_port(grpc, 30, alive=lambda: proc.poll() is None))
+    if not up:
+        _stop(proc)
+        pytest.fail(f"the viewer did not serve: {log.read_text()}")
+    return proc, web, grpc, log
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Ctrl-C as a terminal sends it, then SIGKILL to the whole group (the harness's own
+    cleanup: nothing of the viewer may outlive the test)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(proc.pid, signal.SIGINT)
     try:
-        up = (wait_for_port(web, 120, alive=lambda: proc.poll() is None)
-              and wait_for_port(grpc, 30, alive=lambda: proc.poll() is None))
-        assert up, Path(log.name).read_text()
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="module")
+def served(synthetic_bag: SyntheticBag, tmp_path_factory: pytest.TempPathFactory
+           ) -> Iterator[tuple[int, int]]:
+    """``bi3d_view BAG --web`` running."""
+    proc, web, grpc, _ = _start_viewer(synthetic_bag.path, tmp_path_factory.mktemp("rerun"))
+    try:
         yield web, grpc
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+        _stop(proc)
 
 
 def test_web_viewer_on_loopback_only(served):
@@ -76,6 +95,21 @@ def test_web_viewer_on_loopback_only(served):
         assert addresses, f"nothing listens on {port}"
         # 0100007F is 127.0.0.1; 00000000 (0.0.0.0) or :: would be every interface.
         assert set(addresses) == {"0100007F"}, (port, addresses)
+
+
+def test_killed_viewer_takes_its_web_server_with_it(synthetic_bag, tmp_path):
+    """``kill -9`` of ``bi3d_view --web`` leaves no Rerun server holding its ports: the
+    server is a child process, which the kernel stops when its parent dies."""
+    proc, web, grpc, log = _start_viewer(synthetic_bag.path, tmp_path)
+    try:
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 30
+        while (_listening(web) or _listening(grpc)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _listening(web) and not _listening(grpc), log.read_text()
+    finally:
+        _stop(proc)
 
 
 def _browser_or_skip() -> None:

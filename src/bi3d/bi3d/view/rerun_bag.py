@@ -40,14 +40,10 @@ skipped and said on ``status/viewer``; it never stops the viewer.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
-import urllib.parse
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -76,6 +72,7 @@ from bi3d.types import CameraFrame, PrimitiveShape
 from bi3d.view.cloud import FAR_FRACTION, fused_cloud
 from bi3d.view.markers import ARM_COLORS, CLOSED_COLOR, OPEN_COLOR, keypose_label
 from bi3d.view.robot_model import PandaModel, panda_model
+from bi3d.view.web_server import start_web_server, stop_web_server, web_url
 
 try:
     import rerun as rr
@@ -604,31 +601,6 @@ def save_paths(bags: Sequence[Path], save: Path) -> list[Path]:
     return [save / f"{b.name}.rrd" for b in bags]
 
 
-def rerun_binary() -> Path:
-    """The Rerun viewer binary shipped in the rerun-sdk wheel (``RERUN_CLI_PATH`` wins, as
-    for the wheel's own ``rerun`` command)."""
-    if os.environ.get("RERUN_CLI_PATH"):
-        return Path(os.environ["RERUN_CLI_PATH"])
-    import rerun_cli  # in the rerun-sdk wheel
-
-    return Path(rerun_cli.__file__).parent / "rerun"
-
-
-def web_url(web_port: int, grpc_port: int, host: str = "127.0.0.1") -> str:
-    """The address that opens the served recordings in a browser."""
-    proxy = f"rerun+http://{host}:{grpc_port}/proxy"
-    return f"http://{host}:{web_port}/?url={urllib.parse.quote(proxy, safe='')}"
-
-
-def web_command(rrd_files: Sequence[Path], web_port: int, grpc_port: int) -> list[str]:
-    """The Rerun CLI serving ``rrd_files`` to its web viewer on loopback only: the SDK's
-    ``serve_grpc`` / ``serve_web_viewer`` bind every interface (0.0.0.0) and take no
-    address, the CLI takes ``--bind``."""
-    return [str(rerun_binary()), "--serve-web", "--bind", "127.0.0.1",
-            "--web-viewer-port", str(web_port), "--port", str(grpc_port),
-            *map(str, rrd_files)]
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="bi3d_view",
@@ -718,16 +690,12 @@ def _camera_names(bag: Path) -> list[str]:
 def _serve(rrd_files: Sequence[Path], web_port: int, grpc_port: int) -> int:
     """Run the Rerun CLI's web viewer on loopback until Ctrl-C (or SIGTERM)."""
     print(f"web viewer: {web_url(web_port, grpc_port)}  (Ctrl-C to stop)", flush=True)
-    proc = subprocess.Popen(web_command(rrd_files, web_port, grpc_port))
+    proc = start_web_server(rrd_files, web_port, grpc_port)
     previous = signal.signal(signal.SIGTERM, lambda *_: proc.terminate())
     try:
         return proc.wait()
     except KeyboardInterrupt:
-        proc.terminate()
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            proc.wait(timeout=10)
-        if proc.poll() is None:
-            proc.kill()
+        stop_web_server(proc)
         return 0
     finally:
         signal.signal(signal.SIGTERM, previous)

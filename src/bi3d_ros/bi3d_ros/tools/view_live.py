@@ -15,7 +15,6 @@ Ctrl-C (or ``--duration``) stops it; the .rrd is complete up to then.
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -49,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.duration < 0 or args.cloud_stride < 1:
         parser.error("--duration must be >= 0 and --cloud-stride >= 1")
     from bi3d.view import rerun_bag as view
+    from bi3d.view import web_server
 
     if view.rr is None:
         parser.error("rerun-sdk is not installed: pip install 'bi3d[view]'")
@@ -70,11 +70,11 @@ def main(argv: list[str] | None = None) -> int:
         rec.save(args.save, default_blueprint=layout)
     if args.web:
         # The CLI binds loopback only (the SDK's own servers bind every interface).
-        server = subprocess.Popen(view.web_command([], args.web_port, args.grpc_port))
+        server = web_server.start_web_server([], args.web_port, args.grpc_port)
         time.sleep(1.0)  # let it listen before the stream connects
         rec.connect_grpc(f"rerun+http://127.0.0.1:{args.grpc_port}/proxy",
                          default_blueprint=layout)
-        print(f"web viewer: {view.web_url(args.web_port, args.grpc_port)}", flush=True)
+        print(f"web viewer: {web_server.web_url(args.web_port, args.grpc_port)}", flush=True)
     logger = view.BagLogger(rec, view.ViewOptions(cloud_stride=args.cloud_stride,
                                                   bounds=view.DEFAULT_BOUNDS,
                                                   robot=not args.no_robot),
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                 print("serving the recording; Ctrl-C to stop", flush=True)
                 server.wait()
             except KeyboardInterrupt:
-                server.terminate()
+                web_server.stop_web_server(server)
         rec.disconnect()
     return 0
 
