@@ -110,7 +110,20 @@ def test_scores_that_know_their_step_are_also_summarised_per_step():
     assert steps["0"]["within_threshold"] == 0.0 and steps["1"]["within_threshold"] == 1.0
     assert steps["0"]["position_error_median_m"] == pytest.approx(0.3)
     text = markdown_scores(summary, "t")
-    assert "| lift_ball | 0 | 1 | 0% | 0% | 30.0 |" in text
-    assert "| lift_ball | 1 | 1 | 100% | 100% | 0.0 |" in text
+    # The step's median over both arms hides which hand missed; the per-arm columns say it.
+    assert steps["0"]["position_error_median_m_by_arm"] == pytest.approx(
+        {"left": 0.3, "right": 0.3})
+    assert "| lift_ball | 0 | 1 | 0% | 0% | 30.0 | 30.0 | 30.0 |" in text
+    assert "| lift_ball | 1 | 1 | 100% | 100% | 0.0 | 0.0 | 0.0 |" in text
+    # Only the left hand misses: its column has the error, the right's is on target.
+    left_miss = score_keypose("t", _kp([0.5, 0.6, 1.0], [0.5, -0.2, 1.0]), target, step=0)
+    by_arm = summarize_scores([left_miss])["steps"]["t"]["0"]["position_error_median_m_by_arm"]
+    assert by_arm == pytest.approx({"left": 0.4, "right": 0.0})
+    # A left-only policy has no right-arm figure, and the table says so with a dash.
+    left_only = score_keypose("t", _kp([0.5, 0.6, 1.0], [0.5, -0.2, 1.0]), target,
+                              arms=(0,), step=0)
+    one_arm = summarize_scores([left_only])
+    assert one_arm["steps"]["t"]["0"]["position_error_median_m_by_arm"]["right"] is None
+    assert "| t | 0 | 1 | 0% | 0% | 40.0 | 40.0 | - |" in markdown_scores(one_arm, "t")
     # Scores without a step (older callers) add no per-step table.
     assert "steps" not in summarize_scores([score_keypose("t", target, target)])

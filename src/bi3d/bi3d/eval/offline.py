@@ -34,6 +34,7 @@ class KeyposeScore:
     gripper_correct: np.ndarray  # (A,) bool
     voxel_error: np.ndarray | None = None  # (A,) translation error in voxels, if scored
     step: int | None = None  # the keypose's step in its episode, if known
+    arms: tuple[int, ...] = (0, 1)  # the arm index of each entry above
 
 
 def voxel_edges(volume: tuple[float, ...], grid: int = 100) -> np.ndarray:
@@ -58,7 +59,17 @@ def score_keypose(task: str, predicted: BimanualKeyposeData, target: BimanualKey
     rot = np.degrees([float(quaternion_angle(predicted.poses[a].orientation_xyzw,
                                              target.poses[a].orientation_xyzw)) for a in arms])
     grip = np.array([predicted.gripper_open[a] == target.gripper_open[a] for a in arms])
-    return KeyposeScore(task, pos, np.asarray(rot), grip, vox, step)
+    return KeyposeScore(task, pos, np.asarray(rot), grip, vox, step, tuple(arms))
+
+
+def _median_by_arm(scores: list[KeyposeScore]) -> dict[str, float | None]:
+    """Median position error (m) of each arm: which hand a miss comes from (None for an
+    arm no score has, as for a one-arm policy)."""
+    out: dict[str, float | None] = {}
+    for arm, name in enumerate(ARM_NAMES):
+        errors = [s.position_error[s.arms.index(arm)] for s in scores if arm in s.arms]
+        out[name] = float(np.median(errors)) if errors else None
+    return out
 
 
 def _stats(scores: list[KeyposeScore], threshold: float,
@@ -77,6 +88,7 @@ def _stats(scores: list[KeyposeScore], threshold: float,
         "rotation_error_median_deg": float(np.median(rot)),
         "within_threshold_and_15deg": float(np.mean((pos <= threshold) & (rot <= 15.0))),
         "gripper_accuracy": float(grip.mean()),
+        "position_error_median_m_by_arm": _median_by_arm(scores),
     }
     if voxel_threshold is not None:
         vox = np.concatenate([s.voxel_error for s in scores])
@@ -118,6 +130,10 @@ def summarize_scores(scores: list[KeyposeScore], threshold: float = 0.05,
     return summary
 
 
+def _cm(metres: float | None) -> str:
+    return "-" if metres is None else f"{100 * metres:.1f}"
+
+
 def markdown_scores(summary: dict, title: str) -> str:
     th = summary["threshold_m"]
     vt = summary.get("voxel_threshold")
@@ -138,11 +154,13 @@ def markdown_scores(summary: dict, title: str) -> str:
     if "steps" in summary:
         lines += ["", "By keypose step (step k answers the episode's k-th observation):", "",
                   f"| task | step | keyposes | within {th * 100:.0f} cm | both arms within | "
-                  "pos err median (cm) |", "|---|---:|---:|---:|---:|---:|"]
+                  "pos err median (cm) | left median (cm) | right median (cm) |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for task, steps in summary["steps"].items():
             for step, s in steps.items():
+                by_arm = [_cm(s["position_error_median_m_by_arm"][name]) for name in ARM_NAMES]
                 lines.append(
                     f"| {task} | {step} | {s['keyposes']} | {100 * s['within_threshold']:.0f}% | "
                     f"{100 * s['both_arms_within_threshold']:.0f}% | "
-                    f"{100 * s['position_error_median_m']:.1f} |")
+                    f"{100 * s['position_error_median_m']:.1f} | {by_arm[0]} | {by_arm[1]} |")
     return "\n".join(lines) + "\n"
