@@ -119,6 +119,43 @@ def test_init_from_starts_a_second_stage_from_the_first(tiny_samples, tmp_path):
     assert exported["extra"]["init_from"] == lineage
 
 
+def test_init_from_may_switch_on_the_proprioception_history(tiny_samples, tmp_path):
+    """A second stage can add the history to a base trained without it: every base weight
+    is kept, only the history's own embedding starts fresh, and the lineage names it."""
+    from bi3d.policy.interface import CheckpointError
+
+    first = Bi3DPolicy(tiny_config())
+    train(first, tiny_samples, tmp_path / "first", iterations=2, progress=False)
+    base_path = tmp_path / "first" / "checkpoint_last.pt"
+    cfg = tiny_config()
+    cfg.denoiser.proprio_history = 2
+    grown = Bi3DPolicy(cfg)
+    _, fresh = grown.grow_from(base_path)
+    assert fresh == ["history_embed.weight"]
+    base_state, grown_state = first.model.state_dict(), grown.model.state_dict()
+    assert all(torch.equal(base_state[k], grown_state[k]) for k in base_state)
+    with pytest.raises(CheckpointError, match="proprio_history"):
+        Bi3DPolicy(cfg).load_weights(base_path)  # a plain load still wants the same config
+
+    second = Bi3DPolicy(cfg)
+    train(second, tiny_samples, tmp_path / "second", iterations=2, progress=False,
+          init_from=base_path)
+    lineage = torch.load(tmp_path / "second" / "checkpoint_last.pt",
+                         weights_only=True)["extra"]["init_from"]
+    assert lineage["fresh_parameters"] == ["history_embed.weight"]
+
+    # Only switching on is allowed: a base with a history of 2 does not grow to 3, and
+    # a difference outside the growable inputs is refused as before.
+    longer = tiny_config()
+    longer.denoiser.proprio_history = 3
+    with pytest.raises(CheckpointError, match=r"proprio_history.*may be switched on"):
+        Bi3DPolicy(longer).grow_from(tmp_path / "second" / "checkpoint_last.pt")
+    wider = tiny_config()
+    wider.denoiser.proprio_history, wider.denoiser.width = 2, 72
+    with pytest.raises(CheckpointError, match="width"):
+        Bi3DPolicy(wider).grow_from(base_path)
+
+
 def test_cli_init_from_refuses_another_architecture(tiny_samples, tmp_path):
     cfg = tiny_config()
     train(Bi3DPolicy(cfg), tiny_samples, tmp_path / "first", iterations=1, progress=False)

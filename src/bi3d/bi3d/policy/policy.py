@@ -30,6 +30,8 @@ class Bi3DPolicy(TorchPolicy):
 
     name = POLICY_NAME
     config_type = PolicyConfig
+    # The proprioception history adds its own embedding (``history_embed``) and tokens.
+    growable_inputs = (("denoiser", "proprio_history"),)
 
     def __init__(
         self,

@@ -35,6 +35,10 @@ class TorchPolicy(Policy):
     dataclass; subclasses build both in ``__init__`` and set ``config_type``."""
 
     config_type: ClassVar[Any]  # the config dataclass: ``from_dict`` reads a checkpoint's
+    # Inputs a later training stage may switch on over a base trained without them
+    # (``grow_from``), as (config section, field): each adds parameters of its own and
+    # changes the shape of none of the base's.
+    growable_inputs: ClassVar[tuple[tuple[str, str], ...]] = ()
 
     def __init__(self, cfg: Any, device: str | torch.device = "cpu",
                  language_encoder: LanguageEncoder | None = None, seed: int = 0) -> None:
@@ -105,23 +109,56 @@ class TorchPolicy(Policy):
     def load_weights(self, path: str | Path) -> dict[str, Any]:
         """Load weights saved from the same architecture; returns the checkpoint's extra."""
         ckpt = load_checkpoint(path, self.name)
-        diffs = diff_dicts(self.config_type.from_dict(ckpt["config"]).architecture_dict(),
-                           self.cfg.architecture_dict())
+        self._check_architecture(path, ckpt, growable=())
+        missing = self._load_state(path, ckpt["state_dict"])
+        if missing:
+            raise CheckpointError(f"{path} does not match the model: missing {missing[:5]}",
+                                  code=PolicyErrorCode.INVALID_CHECKPOINT)
+        return ckpt["extra"]
+
+    def grow_from(self, path: str | Path) -> tuple[dict[str, Any], list[str]]:
+        """Load the weights of ``path`` into this policy, whose config may switch on inputs
+        the base was trained without (``growable_inputs``; any other difference is
+        refused, as by ``load_weights``): every base weight is kept and the parameters
+        the new inputs add keep their fresh initialisation. Returns the checkpoint's extra
+        and the names of those fresh parameters (none when the configs match)."""
+        ckpt = load_checkpoint(path, self.name)
+        self._check_architecture(path, ckpt, growable=self.growable_inputs)
+        return ckpt["extra"], self._load_state(path, ckpt["state_dict"])
+
+    def _check_architecture(self, path: str | Path, ckpt: dict[str, Any],
+                            growable: tuple[tuple[str, str], ...]) -> None:
+        """Refuse a checkpoint of another architecture; a ``growable`` (section, field)
+        that the base has off (0) may be on here."""
+        base = self.config_type.from_dict(ckpt["config"]).architecture_dict()
+        current = self.cfg.architecture_dict()
+        for section, key in growable:
+            if not base[section][key]:
+                base[section][key] = current[section][key]
+        diffs = diff_dicts(base, current)
         if diffs:
+            allowed = (f" (only {', '.join(f'{s}.{k}' for s, k in growable)} may be switched "
+                       "on over a base without it)" if growable else "")
             raise CheckpointError(
                 f"{path} was trained with another config; differences: " + "; ".join(diffs)
-                + f". Build the policy with {type(self).__name__}.load(path) to use the "
-                "checkpoint's config.", code=PolicyErrorCode.INVALID_CHECKPOINT)
-        state = ckpt["state_dict"]
+                + allowed + f". Build the policy with {type(self).__name__}.load(path) to "
+                "use the checkpoint's config.", code=PolicyErrorCode.INVALID_CHECKPOINT)
+
+    def _load_state(self, path: str | Path, state: dict[str, Tensor]) -> list[str]:
+        """Load ``state`` (stats included); returns the model's parameters it lacks."""
         problem = self.stats_problem(state)
         if problem is not None:
             raise CheckpointError(
                 f"{path} {problem}: it was saved before fit_stats() ran on the training set; "
                 "retrain or call fit_stats and save again",
                 code=PolicyErrorCode.INVALID_CHECKPOINT)
-        missing, unexpected = self.model.load_state_dict(state, strict=False)
-        if missing or unexpected:
+        try:
+            missing, unexpected = self.model.load_state_dict(state, strict=False)
+        except RuntimeError as err:  # a shape mismatch
+            raise CheckpointError(f"{path} does not match the model: {err}",
+                                  code=PolicyErrorCode.INVALID_CHECKPOINT) from None
+        if unexpected:
             raise CheckpointError(
                 f"{path} does not match the model: missing {missing[:5]}, "
                 f"unexpected {unexpected[:5]}", code=PolicyErrorCode.INVALID_CHECKPOINT)
-        return ckpt["extra"]
+        return list(missing)

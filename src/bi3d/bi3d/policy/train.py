@@ -143,7 +143,9 @@ def train(
     from that checkpoint's weights and normalisation stats, with a fresh optimizer and this
     run's iterations and schedule; every checkpoint then records it under ``init_from``
     (its file name, iteration and train_seconds), so a staged model's whole budget is the
-    sum over its stages.
+    sum over its stages. The policy may switch on inputs the base lacks
+    (``TorchPolicy.grow_from``: Bi3D's proprioception history); the parameters they add
+    start fresh and are listed under ``init_from["fresh_parameters"]``.
     """
     tc = policy.cfg.training
     iterations = iterations or tc.iterations
@@ -154,10 +156,15 @@ def train(
     resuming = resume is not None and Path(resume).is_file()
     lineage: dict[str, Any] | None = None
     if init_from is not None and not resuming:
-        base = policy.load_weights(init_from)  # refuses another architecture
+        # Refuses another architecture, but for inputs switched on over the base.
+        base, fresh = policy.grow_from(init_from)
         lineage = {"checkpoint": Path(init_from).name, "iteration": base.get("iteration"),
                    "train_seconds": base.get("train_seconds"),
-                   "init_from": base.get("init_from")}  # a stage of a staged run
+                   "init_from": base.get("init_from"),  # a stage of a staged run
+                   "fresh_parameters": fresh}
+        if fresh:
+            print(f"bi3d_train: {len(fresh)} parameters start fresh over {init_from}: "
+                  + ", ".join(fresh), flush=True)
     if not bool(policy.model.stats_ready):
         policy.fit_stats(ds)
     model = policy.model

@@ -109,7 +109,8 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
     p.add_argument("--init-from", type=Path, metavar="CKPT",
                    help="start from this checkpoint's weights and normalisation, with a "
                         "fresh optimizer and this run's schedule (a second training stage; "
-                        "same architecture flags)")
+                        "same architecture flags, but --proprio-history may be added over a "
+                        "base without one: its new parameters start fresh)")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads per process")
     return p.parse_args(argv)
