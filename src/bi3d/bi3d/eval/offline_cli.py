@@ -51,13 +51,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--candidates", type=int,
+                        help="a diffusion policy's keypose pairs per observation, answering "
+                             "their medoid (default: the checkpoint's)")
     parser.add_argument("--pictures", type=int, default=4,
                         help="save camera views with predicted keyposes for this many bags")
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(args.threads)
-    policy = load_policy(args.checkpoint, args.device)
+    policy = load_policy(args.checkpoint, args.device, args.candidates)
     arms = tuple(getattr(policy.cfg, "arm_indices", (0, 1)))
     # One volume for every policy, whatever its own grid: the numbers stay comparable.
     volume = tuple(args.voxel_volume)

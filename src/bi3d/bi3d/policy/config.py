@@ -105,6 +105,9 @@ class LanguageConfig:
 
 
 MAX_PROPRIO_HISTORY = 10  # observations; a keypose episode is 25 at most
+MAX_CANDIDATES = 64  # keypose pairs per observation at inference
+# Diffusion settings that only inference reads: a checkpoint loads whatever they are.
+INFERENCE_ONLY_DIFFUSION = ("sampler", "sampler_steps", "candidates")
 
 
 @dataclass
@@ -179,6 +182,9 @@ class DiffusionConfig:
     sampler: str = "ddim"  # default for predict(): "ddpm", "ddim" (ddpm objective) or "flow"
     sampler_steps: int = 10  # ddim / flow steps (ddpm always uses train_timesteps)
     clip_sample: bool = True  # clip predicted clean poses to [-1, 1] (normalised space)
+    # Keypose pairs drawn per observation at inference; above 1 the medoid of their
+    # positions is answered (an inference choice: weights do not depend on it).
+    candidates: int = 1
 
     def __post_init__(self) -> None:
         _check(
@@ -211,6 +217,8 @@ class DiffusionConfig:
             f"diffusion.sampler_steps={self.sampler_steps}: must be in "
             f"[1, train_timesteps={self.train_timesteps}]",
         )
+        _check(1 <= self.candidates <= MAX_CANDIDATES,
+               f"diffusion.candidates={self.candidates}: must be in [1, {MAX_CANDIDATES}]")
 
 
 @dataclass
@@ -364,7 +372,7 @@ class PolicyConfig:
         d = self.to_dict()
         d["heatmap_head"] = d.pop("training")["heatmap_loss_weight"] > 0
         d["diffusion"] = {
-            k: v for k, v in d["diffusion"].items() if k not in ("sampler", "sampler_steps")
+            k: v for k, v in d["diffusion"].items() if k not in INFERENCE_ONLY_DIFFUSION
         }
         d["vision"] = {
             k: v

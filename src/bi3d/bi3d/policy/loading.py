@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -9,28 +10,40 @@ from bi3d.codes import PolicyErrorCode
 from bi3d.policy.interface import CheckpointError, Policy, load_checkpoint
 
 
-def _load_bi3d(path: Path, device: str) -> Policy:
-    from bi3d.policy.policy import Bi3DPolicy
+def _load_bi3d(path: Path, device: str, candidates: int | None) -> Policy:
+    from bi3d.policy.config import PolicyConfig
+    from bi3d.policy.policy import POLICY_NAME, Bi3DPolicy
 
-    return Bi3DPolicy.load(path, device)
+    if candidates is None:
+        return Bi3DPolicy.load(path, device)
+    cfg = PolicyConfig.from_dict(load_checkpoint(path, POLICY_NAME)["config"])
+    cfg = dataclasses.replace(cfg, diffusion=dataclasses.replace(cfg.diffusion,
+                                                                 candidates=candidates))
+    return Bi3DPolicy.load(path, device, cfg=cfg)
 
 
-def _load_peract(path: Path, device: str) -> Policy:
+def _load_peract(path: Path, device: str, candidates: int | None) -> Policy:
     from bi3d.policy.peract import PerActPolicy
 
+    if candidates not in (None, 1):
+        raise CheckpointError(
+            f"{path} holds a PerAct policy, whose Q-heads answer one keypose: candidates "
+            f"({candidates}) is for diffusion policies", code=PolicyErrorCode.INVALID_CHECKPOINT)
     return PerActPolicy.load(path, device)
 
 
-# Policy name stored in the checkpoint -> loader.
-LOADERS: dict[str, Callable[[Path, str], Policy]] = {
+# Policy name stored in the checkpoint -> loader(path, device, candidates).
+LOADERS: dict[str, Callable[[Path, str, int | None], Policy]] = {
     "bi3d_diffuser_actor": _load_bi3d,
     "peract2": _load_peract,  # PerAct² (bimanual)
     "peract": _load_peract,  # single-arm PerAct
 }
 
 
-def load_policy(path: str | Path, device: str = "cpu") -> Policy:
-    """The policy saved at ``path``; CheckpointError says what is wrong otherwise."""
+def load_policy(path: str | Path, device: str = "cpu", candidates: int | None = None) -> Policy:
+    """The policy saved at ``path``; CheckpointError says what is wrong otherwise.
+    ``candidates`` overrides a diffusion policy's keypose pairs drawn per observation
+    (``DiffusionConfig.candidates``; None keeps the checkpoint's)."""
     path = Path(path)
     name = load_checkpoint(path)["policy"]
     loader = LOADERS.get(name)
@@ -39,7 +52,7 @@ def load_policy(path: str | Path, device: str = "cpu") -> Policy:
             f"{path} holds a {name!r} policy; this build can load {sorted(LOADERS)}",
             code=PolicyErrorCode.INVALID_CHECKPOINT,
         )
-    return loader(path, device)
+    return loader(path, device, candidates)
 
 
 def policy_inputs(policy: Policy) -> tuple[tuple[str, ...], int]:

@@ -89,6 +89,28 @@ class Context:
     scene_points: Tensor | None = None  # (B, P, 3) world m
     scene_valid: Tensor | None = None  # (B, P) bool
 
+    def repeat_each(self, times: int) -> Context:
+        """Each observation's context ``times`` times in a row (B -> B·times), for drawing
+        several keypose candidates per observation against one encoding."""
+        def rep(t: Tensor | None) -> Tensor | None:
+            return None if t is None else t.repeat_interleave(times, dim=0)
+
+        return Context(
+            [((rep(sk), rep(sv)), (rep(lk), rep(lv))) for (sk, sv), (lk, lv) in self.layer_kv],
+            rep(self.scene_mask), rep(self.lang_mask), rep(self.cond), rep(self.loop_tokens),
+            rep(self.loop_pos), rep(self.loop_mask), rep(self.heatmap_logits),
+            rep(self.scene_points), rep(self.scene_valid))
+
+
+def medoid_index(pos: Tensor) -> Tensor:
+    """pos (B, K, A, 3) -> (B,) long: per observation, the candidate whose summed distance
+    to the other candidates (both arms' positions added) is smallest. A sample of the
+    distribution's bulk, never an average of two modes (which can be a keypose no demo
+    has, between two buttons)."""
+    flat = pos.transpose(1, 2)  # (B, A, K, 3)
+    dist = torch.cdist(flat, flat).sum(1)  # (B, K, K) summed over arms
+    return dist.sum(-1).argmin(-1)
+
 
 class Bi3DDiffuserActor(nn.Module):
     def __init__(self, cfg: PolicyConfig) -> None:
@@ -303,22 +325,35 @@ class Bi3DDiffuserActor(nn.Module):
         sampler: str | None = None,
         steps: int | None = None,
         generator: torch.Generator | None = None,
+        candidates: int | None = None,
     ) -> dict[str, Tensor]:
-        """-> pos (B, A, 3) world m, rot6d (B, A, 6), open (B, A) prob, ignore (B, A) prob."""
+        """-> pos (B, A, 3) world m, rot6d (B, A, 6), open (B, A) prob, ignore (B, A) prob.
+
+        With ``candidates`` K > 1 (default ``diffusion.candidates``) each observation's
+        context is encoded once, K keypose pairs are denoised from K noises, and the
+        medoid of their positions is answered (``medoid_index``)."""
         dc = self.cfg.diffusion
         sampler = sampler or dc.sampler
         steps = steps or dc.sampler_steps
+        K = candidates or dc.candidates
         ctx = self.encode(batch)
         B = batch["rgb"].shape[0]
+        if K > 1:
+            ctx = ctx.repeat_each(K)
         pos, rot, open_logit, ignore_logit = self.diffusion.sample(
             lambda p, r, t: self.denoise(ctx, p, r, t),
-            B,
+            B * K,
             self.num_arms,
             sampler,
             steps,
             batch["rgb"].device,
             generator,
         )
+        if K > 1:
+            pick = medoid_index(pos.view(B, K, self.num_arms, 3))
+            rows = torch.arange(B, device=pick.device) * K + pick
+            pos, rot, open_logit, ignore_logit = (
+                x[rows] for x in (pos, rot, open_logit, ignore_logit))
         return {
             "pos": self.denormalize_pos(pos),
             "rot6d": rot,

@@ -1,0 +1,70 @@
+"""Several keypose candidates per observation, answered by their medoid."""
+
+import numpy as np
+import pytest
+import torch
+
+from bi3d.policy.config import ConfigError, DiffusionConfig
+from bi3d.policy.interface import CheckpointError
+from bi3d.policy.loading import load_policy
+from bi3d.policy.model import medoid_index
+from bi3d.policy.policy import Bi3DPolicy
+
+from .conftest import tiny_config, tiny_peract
+
+
+def test_medoid_is_a_sample_of_the_larger_cluster_never_the_mean_of_two():
+    # Left arm: three candidates near x=0, two near x=0.5; the right arm agrees everywhere.
+    pos = torch.zeros(1, 5, 2, 3)
+    pos[0, :, 0, 0] = torch.tensor([0.5, 0.0, 0.51, 0.01, 0.02])
+    assert medoid_index(pos).tolist() == [4]  # x=0.02: least summed distance to the rest
+    # Both arms count: an outlier of the right arm moves the answer off candidate 4.
+    pos[0, 4, 1, 2] = 1.0
+    assert medoid_index(pos).tolist() == [3]
+
+
+def test_candidates_answer_the_medoid_of_the_same_draws(tiny_samples):
+    """K candidates of one observation are the K answers of K copies of it drawn from the
+    same noise, and the answer is their medoid."""
+    K = 5
+    policy = Bi3DPolicy(tiny_config())
+    policy.fit_stats(tiny_samples)
+    model = policy.model.eval()
+    one = policy.collate([policy.make_dataset(tiny_samples)[2]])
+    copies = {k: (v.repeat(K, *[1] * (v.dim() - 1)) if torch.is_tensor(v) else v * K)
+              for k, v in one.items()}
+    each = model.sample(copies, generator=torch.Generator().manual_seed(7), candidates=1)
+    best = model.sample(one, generator=torch.Generator().manual_seed(7), candidates=K)
+    positions = each["pos"].numpy()  # (K, A, 3)
+    spread = np.linalg.norm(positions[:, None] - positions[None], axis=-1).sum(-1)  # (K, K)
+    assert np.ptp(positions, axis=0).max() > 1e-3  # the draws differ
+    medoid = int(spread.sum(1).argmin())
+    for key in ("pos", "rot6d", "open", "ignore"):
+        torch.testing.assert_close(best[key][0], each[key][medoid], rtol=1e-4, atol=1e-5)
+
+
+def test_candidates_are_an_inference_choice_a_checkpoint_loads_with(tiny_samples, tmp_path):
+    policy = Bi3DPolicy(tiny_config())
+    policy.fit_stats(tiny_samples)
+    path = policy.save(tmp_path / "tiny.pt")
+    loaded = load_policy(path, candidates=8)
+    assert loaded.cfg.diffusion.candidates == 8
+    assert load_policy(path).cfg.diffusion.candidates == 1
+    out = loaded.predict(tiny_samples[0][0])
+    assert all(np.isfinite(p.position).all() for p in out.poses)
+
+
+@pytest.mark.parametrize("count", [0, 65])
+def test_candidate_count_is_validated(count):
+    with pytest.raises(ConfigError, match=r"diffusion\.candidates"):
+        DiffusionConfig(candidates=count)
+
+
+def test_a_peract_checkpoint_refuses_candidates(peract_samples, tmp_path):
+    from bi3d.policy.peract import PerActPolicy
+
+    policy = PerActPolicy(tiny_peract(2))
+    policy.fit_stats(peract_samples)
+    path = policy.save(tmp_path / "peract.pt")
+    with pytest.raises(CheckpointError, match="candidates"):
+        load_policy(path, candidates=4)
