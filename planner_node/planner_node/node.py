@@ -81,6 +81,10 @@ class PlannerNode(Node):
             seed=declare_int(self, "seed", 0,
                              "seed of OMPL (process-wide: set at start only), IK restarts "
                              "and shortcutting", 0, 2**31 - 1, read_only=True),
+            goal_separation=declare_float(
+                self, "goal_separation", PlannerConfig.goal_separation,
+                "m the hands' targets may move apart when only the two arms collide at a "
+                "keypose (0: plan every keypose as given)", 0.0, 0.1),
         )
         self._planner = BimanualPlanner(self._config)
         self._planner_config = self._config  # what self._planner was built with
@@ -240,7 +244,8 @@ class PlannerNode(Node):
         traj = result.trajectory
         self._markers_pub.publish(conv.markers_to_msg(
             path_markers(tcp_paths(list(traj.joint_names), traj.positions)), stamp))
-        self._report(PlanStatusCode.NONE, "ok" + (" (direct)" if result.direct else ""),
+        # result.message says how far the targets moved where they did (goal_separation).
+        self._report(PlanStatusCode.NONE, result.message + (" (direct)" if result.direct else ""),
                      kp.episode_id, kp.step, elapsed, result.duration)
 
     # --- liveness (bi3d.eval.liveness) ---------------------------------------------

@@ -113,3 +113,16 @@ def test_one_arm_tasks_are_scored_on_the_acting_arm_only():
     assert scored_arms(vlm_task, (1,)) == (1,)
     with pytest.raises(ValueError, match="scored on arms"):
         scored_arms(vlm_task, (0,))  # a left-only policy cannot do a right-arm task
+
+
+def test_planner_and_sampling_options_reach_the_worker(tmp_path):
+    from bi3d.eval.benchmark_cli import _Worker
+
+    worker = _Worker(RunConfig(EXPERT, step_limit=25, goal_separation=0.02))
+    try:
+        assert worker.planner.config.goal_separation == 0.02
+    finally:
+        worker.sim.close()
+        worker.planner.close()
+    with pytest.raises(SystemExit):  # sampling options are for a policy, not the expert
+        main(["--agent", EXPERT, "--candidates", "4", "--out", str(tmp_path)])

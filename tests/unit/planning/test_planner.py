@@ -318,3 +318,59 @@ def test_closed_gripper_holds_its_command_not_its_measured_width(planner):
     assert np.allclose(f[:, 2:], robot.FINGER_CLOSED_WIDTH)  # closed throughout
     assert r.trajectory.times[-1] == pytest.approx(r.duration)
     assert np.allclose(r.trajectory.positions[-1, :14], r.goal_q)
+
+
+def _tcp_gap(planner, goal_q) -> float:
+    """Distance (m) between the two TCPs at a 14-D configuration."""
+    left = planner.ik["left"].kin.tcp_transform(goal_q[:7])[:3, 3]
+    right = planner.ik["right"].kin.tcp_transform(goal_q[7:])[:3, 3]
+    return float(np.linalg.norm(left - right))
+
+
+def test_goal_separation_frees_hands_that_meet_by_a_centimetre(planner):
+    """Two hands 19 cm apart side by side touch (each hand is ~20 cm across its fingers):
+    planned as given (goal_separation 0), GOAL_IN_COLLISION; by default the goal is planned
+    with the targets moved apart by the least 5 mm step that frees it, and the result says
+    by how much."""
+    kp = keypose((0.5, 0.095, 0.9), (0.5, -0.095, 0.9))
+    assert planner.config.goal_separation == 0.05  # the default
+    exact = BimanualPlanner(PlannerConfig(goal_separation=0.0))
+    try:
+        assert exact.plan(HOME14, OPEN_FINGERS, kp, []).status == (
+            PlanStatusCode.GOAL_IN_COLLISION)
+    finally:
+        exact.close()
+    r = planner.plan(HOME14, OPEN_FINGERS, kp, [])
+    assert r.ok, r.message
+    assert r.goal_separation in (0.005, 0.01, 0.015, 0.02)
+    assert "further apart" in r.message
+    assert _tcp_gap(planner, r.goal_q) == pytest.approx(0.19 + r.goal_separation, abs=2e-3)
+    assert_trajectory_valid(planner, r, [])
+    # A goal that is free as given is planned as given.
+    free = planner.plan(HOME14, OPEN_FINGERS, keypose((0.5, 0.25, 0.85), (0.5, -0.25, 0.85)),
+                        [])
+    assert free.ok and free.goal_separation == 0.0 and free.message == "ok"
+    # Hands 10 cm too close stay refused: 5 cm is the most the targets move.
+    near = planner.plan(HOME14, OPEN_FINGERS, keypose((0.5, 0.05, 0.9), (0.5, -0.05, 0.9)), [])
+    assert near.status == PlanStatusCode.GOAL_IN_COLLISION
+    assert "up to 5.0 cm further apart collided too" in near.message
+
+
+def test_goal_separation_leaves_collisions_with_objects_alone(planner):
+    """A hand inside an object is not the arms meeting: no target is moved."""
+    cube = SceneObjectState(
+        "cube",
+        Pose(np.array([0.5, 0.25, 0.9]), np.array([0, 0, 0, 1.0])),
+        [Primitive(PrimitiveShape.BOX, (0.05, 0.05, 0.05), Pose.identity())],
+    )
+    r = planner.plan(HOME14, OPEN_FINGERS, keypose((0.5, 0.25, 0.86), (0.5, -0.25, 0.85)),
+                     [cube])
+    assert r.status == PlanStatusCode.GOAL_IN_COLLISION
+    assert "further apart" not in r.message and r.goal_separation == 0.0
+
+
+def test_goal_separation_is_validated():
+    with pytest.raises(ValueError, match="goal_separation"):
+        PlannerConfig(goal_separation=-0.01)
+    with pytest.raises(ValueError, match="goal_separation"):
+        PlannerConfig(goal_separation=0.5)

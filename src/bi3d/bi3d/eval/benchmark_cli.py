@@ -21,6 +21,7 @@ episodes run through the ROS stack with ``bi3d_evaluate --benchmark peract2``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import shlex
 import sys
@@ -48,6 +49,8 @@ class RunConfig:
     agent: str
     step_limit: int
     threads: int = 1
+    candidates: int | None = None  # a diffusion policy's keypose pairs per observation
+    goal_separation: float | None = None  # m (PlannerConfig.goal_separation); None: default
 
 
 class _Worker:
@@ -69,15 +72,19 @@ class _Worker:
             from bi3d.policy.loading import load_policy, policy_inputs
 
             torch.set_num_threads(cfg.threads)
-            self.policy = load_policy(cfg.agent)
+            self.policy = load_policy(cfg.agent, candidates=cfg.candidates)
             names, size = policy_inputs(self.policy)
             cameras = CameraConfig(image_size=size, names=names)
         self.sim = BimanualSim(SceneConfig(cameras=cameras))
         self.planner = None
         if cfg.agent != EXPERT_MOTION:
-            from bi3d.planning import BimanualPlanner
+            from bi3d.planning import BimanualPlanner, PlannerConfig
 
-            self.planner = BimanualPlanner()
+            planner_cfg = PlannerConfig()
+            if cfg.goal_separation is not None:
+                planner_cfg = dataclasses.replace(planner_cfg,
+                                                  goal_separation=cfg.goal_separation)
+            self.planner = BimanualPlanner(planner_cfg)
 
     def run(self, ep: EpisodeSpec) -> EpisodeResult:
         if self.cfg.agent == EXPERT_MOTION:
@@ -161,11 +168,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    "ray://host:10001); default: a local Ray instance for the run")
     p.add_argument("--step-limit", type=int, help="keyposes per episode (default: protocol)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per worker")
+    p.add_argument("--candidates", type=int,
+                   help="a diffusion policy's keypose pairs drawn per observation, answering "
+                        "their medoid (default: the checkpoint's)")
+    p.add_argument("--goal-separation", type=float, metavar="M",
+                   help="farthest the planner moves the hands' targets apart where only the "
+                        "two arms collide at a keypose (default: PlannerConfig's)")
     p.add_argument("--out", type=Path, required=True, help="report directory")
     p.add_argument("--title", help="report title")
     args = p.parse_args(argv)
     if args.agent not in (EXPERT, EXPERT_MOTION) and not Path(args.agent).is_file():
         p.error(f"--agent {args.agent!r} is neither an expert nor a checkpoint file")
+    if args.candidates is not None and args.agent in (EXPERT, EXPERT_MOTION):
+        p.error("--candidates is for a policy checkpoint, not the expert")
     try:
         args.parallel = ParallelConfig(args.workers, Engine(args.engine), args.ray_address)
     except ValueError as err:
@@ -185,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no {args.split} episodes for {args.tasks or 'these tasks'}",
               file=sys.stderr)
         return 2
-    cfg = RunConfig(args.agent, args.step_limit or protocol.keypose_limit, args.threads)
+    cfg = RunConfig(args.agent, args.step_limit or protocol.keypose_limit, args.threads,
+                    args.candidates, args.goal_separation)
     results = []
     try:
         for r in run_benchmark(episodes, cfg, args.parallel):

@@ -34,6 +34,11 @@ class PlannerConfig:
         start with an object or the table that is allowed along the motion, no deeper than
         at the start (CollisionWorld.allow_start_contacts); deeper ones are
         START_IN_COLLISION. 0 turns the allowance off.
+    goal_separation: farthest (m) the two hands' targets may be moved apart, each by half
+        along the line between them in 5 mm steps, when every IK solution pair of a goal
+        puts the arms into each other and into nothing else (BimanualPlanner's
+        _separated_goal; the result says how far in ``goal_separation``). 0 plans every
+        keypose as given.
     """
 
     time_budget: float = 1.0
@@ -49,6 +54,9 @@ class PlannerConfig:
     blend_tolerance: float = 0.1
     contact_tolerance: float = 1e-3
     start_contact_depth: float = 0.01
+    # Measured on training seeds (docs/results/bi3d_peract2/README.md): 5 cm freed more
+    # handovers than 3 cm.
+    goal_separation: float = 0.05
 
     def __post_init__(self) -> None:
         errors = []
@@ -108,6 +116,11 @@ class PlannerConfig:
             finite("start_contact_depth") and 0 <= self.start_contact_depth <= 0.05,
             f"start_contact_depth={self.start_contact_depth!r}: give metres, 0..0.05 "
             "(0.01 recommended)",
+        )
+        check(
+            finite("goal_separation") and 0 <= self.goal_separation <= 0.1,
+            f"goal_separation={self.goal_separation!r}: give metres, 0..0.1 (0 plans every "
+            "keypose as given)",
         )
         if errors:
             raise ValueError("invalid PlannerConfig: " + "; ".join(errors))

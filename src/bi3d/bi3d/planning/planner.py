@@ -44,6 +44,7 @@ from bi3d.planning.validation import LOWER14, UPPER14, InvalidInputError, Target
 from bi3d.types import BimanualKeyposeData, JointTrajectoryData, SceneObjectState
 
 N = robot.NUM_ARM_JOINTS
+GOAL_SEPARATION_STEP = 0.005  # m between the separations tried (PlannerConfig.goal_separation)
 # A time-parameterised path sampled at the control period: times (T,), q, qd, qdd (T, 14).
 Sampled = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -81,6 +82,9 @@ class PlanResult:
     colliding_bodies: list[tuple[str, str]] = field(default_factory=list)
     direct: bool = False  # solved by the straight line, RRTConnect not needed
     collision_checks: int = 0
+    # m the hands' targets were moved apart to free a goal where the arms met
+    # (PlannerConfig.goal_separation); 0 when the keypose was planned as given.
+    goal_separation: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -89,6 +93,33 @@ class PlanResult:
     @property
     def duration(self) -> float:
         return float(self.trajectory.times[-1]) if self.trajectory is not None else 0.0
+
+
+@dataclass(frozen=True)
+class PreparedGoal:
+    """What ``prepare`` makes of a request: the configurations a motion connects."""
+
+    start: np.ndarray  # (14,) arm joints, left then right
+    goal: np.ndarray  # (14,) collision-free IK goal
+    fingers: np.ndarray  # (4,) finger joints at the start
+    separation: float = 0.0  # m the hands' targets were moved apart (see _separated_goal)
+
+
+def _between_arms_only(pairs: Sequence[tuple[str, str]]) -> bool:
+    """Whether every colliding body pair is one link of each arm (nothing else touches)."""
+    def arm(body: str) -> str:
+        return body.split("/", 1)[0]
+
+    return bool(pairs) and all({arm(a), arm(b)} == {"left_arm", "right_arm"} for a, b in pairs)
+
+
+def separated(targets: list[Target], distance: float) -> list[Target]:
+    """The two TCP targets moved ``distance`` (m) further apart, each by half along the
+    line between them; orientations kept."""
+    (left, lq), (right, rq) = targets
+    gap = right - left
+    unit = gap / max(float(np.linalg.norm(gap)), 1e-9)
+    return [(left - unit * distance / 2, lq), (right + unit * distance / 2, rq)]
 
 
 # A motion stage: (start (14,), goal (14,), timing) -> (path (K, 14), sampled, direct).
@@ -168,10 +199,15 @@ class BimanualPlanner:
         timing = PlanTiming()
         self.world.checks = 0
         try:
-            start, goal, fingers = self.prepare(joint_state_14, finger_state, keypose, objects,
-                                                timing)
-            path, sampled, direct = motion(start, goal, timing)
-            return self.solved(sampled, fingers, keypose, path, goal, timing, direct)
+            prepared = self.prepare(joint_state_14, finger_state, keypose, objects, timing)
+            path, sampled, direct = motion(prepared.start, prepared.goal, timing)
+            result = self.solved(sampled, prepared.fingers, keypose, path, prepared.goal,
+                                 timing, direct)
+            if prepared.separation:
+                result.goal_separation = prepared.separation
+                result.message = (f"ok, with the hands' targets {100 * prepared.separation:.1f}"
+                                  " cm further apart: at the keypose the arms collided")
+            return result
         except PlanFailedError as f:
             f.result.timing = timing
             f.result.collision_checks = self.world.checks
@@ -254,10 +290,9 @@ class BimanualPlanner:
         keypose: BimanualKeyposeData,
         objects: Sequence[SceneObjectState],
         timing: PlanTiming,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Validate, mirror the scene, check the start, IK (``plan``'s arguments): start and
-        collision-free goal (14,), fingers (4,). Adds its time to ``timing.ik``; raises
-        PlanFailedError."""
+    ) -> PreparedGoal:
+        """Validate, mirror the scene, check the start, IK (``plan``'s arguments). Adds its
+        time to ``timing.ik``; raises PlanFailedError."""
         t = time.perf_counter()
         try:
             return self._prepare(joint_state_14, finger_state, keypose, objects)
@@ -270,7 +305,7 @@ class BimanualPlanner:
         finger_state: np.ndarray,
         keypose: BimanualKeyposeData,
         objects: Sequence[SceneObjectState],
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> PreparedGoal:
         try:
             start, fingers, targets = validate_request(
                 joint_state_14, finger_state, keypose, objects
@@ -292,8 +327,41 @@ class BimanualPlanner:
                     colliding_bodies=self.world.collisions(start),
                 )
             )
-        goal = self._goal(start, targets)
-        return start, goal, fingers
+        goal, separation = self._separated_goal(start, targets)
+        return PreparedGoal(start, goal, fingers, separation)
+
+    def _separated_goal(self, start: np.ndarray,
+                        targets: list[Target]) -> tuple[np.ndarray, float]:
+        """``_goal`` and 0; but where every IK solution pair puts the two arms into each
+        other and into nothing else, the goal of the targets moved apart (``separated``) in
+        steps of ``GOAL_SEPARATION_STEP`` up to ``config.goal_separation``, and that
+        distance. A learned policy's two hands meet a centimetre or two too close where the
+        demos pass near each other (a handover, both hands on one box): the nearest free
+        goal serves the intent better than stopping. Otherwise the first failure stands."""
+        try:
+            return self._goal(start, targets), 0.0
+        except PlanFailedError as failure:
+            original = failure
+            result = failure.result
+            if (result.status != PlanStatusCode.GOAL_IN_COLLISION
+                    or not _between_arms_only(result.colliding_bodies)):
+                raise
+        farthest = self.config.goal_separation
+        distances = [float(d) for d in np.arange(GOAL_SEPARATION_STEP, farthest + 1e-9,
+                                                 GOAL_SEPARATION_STEP)]
+        if farthest and (not distances or distances[-1] < farthest - 1e-9):
+            distances.append(farthest)
+        for distance in distances:
+            try:
+                return self._goal(start, separated(targets, distance)), distance
+            except PlanFailedError as failure:
+                if failure.result.status != PlanStatusCode.GOAL_IN_COLLISION:
+                    break  # moved out of reach: further is no better
+        if distances:
+            original.result.message += (
+                f"; the hands' targets up to {100 * self.config.goal_separation:.1f} cm "
+                "further apart collided too")
+        raise original
 
     def _goal(self, start: np.ndarray, targets: list[Target]) -> np.ndarray:
         """A collision-free 14-D goal: IK per arm, trying a few solutions per arm if needed."""
