@@ -92,3 +92,13 @@ def test_keypose_gives_a_collision_free_trajectory_and_bad_input_an_error(planne
     assert invalid == []
     # The fingers close for the left arm (keypose left_open False) at the end.
     assert traj.positions[-1, 14] < 0.01 and traj.positions[-1, 16] > 0.03
+    # 4. Hands side by side 19 cm apart touch: planned with the targets moved apart
+    #    (goal_separation, 5 cm at most by default), and the status says by how much.
+    down = np.array([1.0, 0.0, 0.0, 0.0])
+    touching = BimanualKeyposeData(
+        (Pose(np.array([0.5, 0.095, 0.9]), down), Pose(np.array([0.5, -0.095, 0.9]), down)),
+        (True, True), (False, False), episode_id="planner-test", step=3, policy_name="test")
+    keypose_pub.publish(conv.keypose_to_msg(touching))
+    status = probe.wait_for_messages(topics.PLAN_STATUS, 4, timeout=60)[3]
+    assert status.error_code == PlanStatus.NONE, status.error_msg
+    assert "cm further apart" in status.error_msg and status.step == 3
