@@ -30,6 +30,7 @@ an inference runs.
 from __future__ import annotations
 
 import contextlib
+import functools
 import queue
 import threading
 import time
@@ -42,7 +43,7 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from bi3d.codes import PolicyErrorCode, PolicyState, Rejection
-from bi3d.policy.loading import policy_inputs
+from bi3d.policy.loading import load_policy, policy_inputs
 from bi3d.policy.observation_check import read_observation
 from bi3d.policy.serving import (
     LoadedPolicy,
@@ -90,7 +91,11 @@ class PolicyNode(LifecycleNode):
                       "checkpoint was not trained on; false: answer it with a warning status")
         self._autostart = declare_value(self, "autostart", True,
                                         "configure and activate at start", read_only=True)
-        self._slot = PolicySlot()
+        candidates = declare_int(
+            self, "candidates", 0,
+            "keypose pairs a diffusion policy draws per observation, answering their medoid "
+            "(0: the checkpoint's own setting)", 0, 64, read_only=True)
+        self._slot = PolicySlot(functools.partial(load_policy, candidates=candidates or None))
         # Why the last configure failed, repeated to every observation until fixed.
         self._load_error: tuple[PolicyErrorCode, str] = (
             PolicyErrorCode.MISSING_CHECKPOINT,

@@ -78,7 +78,8 @@ def _assert_unit_quaternions(msg: BimanualKeypose) -> None:
 
 
 def _assert_is_the_policys_answer(msg: BimanualKeypose, observation: Observation,
-                                  checkpoint: Path, name: str = "bi3d_diffuser_actor") -> None:
+                                  checkpoint: Path, name: str = "bi3d_diffuser_actor",
+                                  candidates: int | None = None) -> None:
     """The keypose is the one the checkpoint's policy gives for ``observation`` as this
     process decodes it: the policy seeds its sampler on reset, so a fresh load reproduces
     the node's first answer (up to float rounding)."""
@@ -86,7 +87,7 @@ def _assert_is_the_policys_answer(msg: BimanualKeypose, observation: Observation
     assert msg.policy_name == name
     _assert_unit_quaternions(msg)
     torch.set_num_threads(1)  # as the node runs it
-    reference = load_policy(checkpoint)
+    reference = load_policy(checkpoint, candidates=candidates)
     reference.reset()
     want = reference.predict(conv.observation_from_msg(observation))
     got = conv.keypose_from_msg(msg)
@@ -97,6 +98,24 @@ def _assert_is_the_policys_answer(msg: BimanualKeypose, observation: Observation
         dot = abs(float(np.dot(g.orientation_xyzw, w.orientation_xyzw)))
         assert dot > 1 - 1e-6, f"arm {arm} orientation {g.orientation_xyzw} != {w}"
     assert (got.gripper_open, got.ignore_collision) == (want.gripper_open, want.ignore_collision)
+
+
+def test_candidates_parameter_answers_the_medoid_of_that_many_draws(tmp_path, checkpoint):
+    node = NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}", "-p", "candidates:=6"],
+                       tmp_path / "policy.log")
+    probe = _probe()
+    try:
+        probe.wait_for_subscribers(topics.OBSERVATION)
+        pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
+        first = _observation(seed=1, step=0)
+        pub.publish(first)
+        status = _status_for(probe, 0)
+        assert status.error_code == PolicyStatus.NONE, status.error_msg
+        keypose = probe.wait_for_messages(topics.KEYPOSE, 1)[0]
+        _assert_is_the_policys_answer(keypose, first, checkpoint, candidates=6)
+    finally:
+        probe.close()
+        assert node.stop() == 0, node.log()
 
 
 def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, checkpoint):
