@@ -7,6 +7,7 @@
     checkpoint: ""        # path of the policy checkpoint (.pt)
     device: cpu           # torch device (cpu, cuda:0)
     threads: 1            # torch CPU threads (one: OpenMP spin-waits on a loaded 2-core box)
+    candidates: 0         # keypose pairs per observation, medoid answered (0: checkpoint's)
     depth_near: 0.01      # cameras' clip planes, m: depth outside is refused
     depth_far: 5.0
     strict_tasks: false   # refuse observations of tasks the checkpoint was not trained on
