@@ -1,7 +1,7 @@
 """Bi3D Diffuser Actor benchmark: per-keypose latency with the paper's 100-step DDPM sampler
 and the fast samplers (DDIM, flow matching) in one run, what scene tokens in the loop, a
-proprioception history, a scene position embedding and language FiLM add to a DDIM
-keypose, and training iterations per second.
+proprioception history, a scene position embedding, language FiLM and several keypose
+candidates (their medoid answered) add to a DDIM keypose, and training iterations per second.
 
     PYTHONPATH=src .venv/bin/python bench/bench_policy.py --preset cpu --threads 1
     python bench/bench_policy.py --checkpoint checkpoints/bi3d_peract2_cpu.pt --bag DEMO_BAG
@@ -46,6 +46,8 @@ def main() -> None:
     p.add_argument("--train-iters", type=int, default=10)
     p.add_argument("--loop-tokens", type=int, default=64,
                    help="scene tokens in the loop for the variant row")
+    p.add_argument("--candidates", type=int, default=8,
+                   help="keypose pairs per observation for the medoid row")
     p.add_argument("--language", default="minilm", choices=["minilm", "hash"])
     add_checkpoint_args(p)
     args = p.parse_args()
@@ -80,6 +82,8 @@ def main() -> None:
     variants = [
         (f"predict(), ddim, {args.loop_tokens} scene tokens in the loop",
          "scene tokens in the loop", [("denoiser", "scene_tokens_in_loop", args.loop_tokens)]),
+        (f"predict(), ddim, {args.candidates} candidates, medoid answered",
+         f"{args.candidates} candidates", [("diffusion", "candidates", args.candidates)]),
         ("predict(), ddim, proprioception history 3", "proprioception history",
          [("denoiser", "proprio_history", 3)]),
         ("predict(), ddim, scene position embedding", "scene position embedding",
