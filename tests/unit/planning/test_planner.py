@@ -342,7 +342,7 @@ def test_goal_separation_frees_hands_that_meet_by_a_centimetre(planner):
         exact.close()
     r = planner.plan(HOME14, OPEN_FINGERS, kp, [])
     assert r.ok, r.message
-    assert r.goal_separation in (0.005, 0.01, 0.015, 0.02)
+    assert r.goal_separation in [pytest.approx(d) for d in (0.005, 0.01, 0.015, 0.02)]
     assert "further apart" in r.message
     assert _tcp_gap(planner, r.goal_q) == pytest.approx(0.19 + r.goal_separation, abs=2e-3)
     assert_trajectory_valid(planner, r, [])
@@ -350,6 +350,9 @@ def test_goal_separation_frees_hands_that_meet_by_a_centimetre(planner):
     free = planner.plan(HOME14, OPEN_FINGERS, keypose((0.5, 0.25, 0.85), (0.5, -0.25, 0.85)),
                         [])
     assert free.ok and free.goal_separation == 0.0 and free.message == "ok"
+    # The next plan starts from its own targets again: the same touching pair, same answer.
+    again = planner.plan(HOME14, OPEN_FINGERS, kp, [])
+    assert again.ok and again.goal_separation == pytest.approx(r.goal_separation)
     # Hands 10 cm too close stay refused: 5 cm is the most the targets move.
     near = planner.plan(HOME14, OPEN_FINGERS, keypose((0.5, 0.05, 0.9), (0.5, -0.05, 0.9)), [])
     assert near.status == PlanStatusCode.GOAL_IN_COLLISION
@@ -367,6 +370,36 @@ def test_goal_separation_leaves_collisions_with_objects_alone(planner):
                      [cube])
     assert r.status == PlanStatusCode.GOAL_IN_COLLISION
     assert "further apart" not in r.message and r.goal_separation == 0.0
+
+
+def test_goal_separation_stops_where_the_targets_leave_the_reach(planner):
+    """Hands 4 cm apart in x near the right arm's reach: moving them apart pushes the
+    right hand out of reach first, and the failure says so (not that 5 cm collided)."""
+    r = planner.plan(HOME14, OPEN_FINGERS, keypose((0.62, 0.0, 0.85), (0.66, 0.0, 0.85)), [])
+    assert r.status == PlanStatusCode.GOAL_IN_COLLISION
+    assert r.message.endswith("0.5 cm further apart they were out of reach"), r.message
+    assert "collided too" not in r.message
+
+
+def test_hands_that_meet_inside_an_object_move_no_target(planner):
+    """The touching hands of the test above, the left one inside a box as well: every IK
+    pair collides with the box too, so moving the hands apart is not tried."""
+    box = SceneObjectState(
+        "box", Pose(np.array([0.5, 0.095, 0.9]), np.array([0, 0, 0, 1.0])),
+        [Primitive(PrimitiveShape.BOX, (0.12, 0.12, 0.12), Pose.identity())])
+    kp = keypose((0.5, 0.095, 0.9), (0.5, -0.095, 0.9))
+    r = planner.plan(HOME14, OPEN_FINGERS, kp, [box])
+    assert r.status == PlanStatusCode.GOAL_IN_COLLISION
+    assert "box" in r.message and "further apart" not in r.message
+
+
+def test_separation_steps_reach_the_farthest_exactly():
+    from bi3d.planning.planner import separation_steps
+
+    assert separation_steps(0.0) == []
+    assert separation_steps(0.012) == [0.005, 0.01, 0.012]
+    assert separation_steps(0.05)[-1] == 0.05 and len(separation_steps(0.05)) == 10
+    assert separation_steps(0.003) == [0.003]
 
 
 def test_goal_separation_is_validated():

@@ -24,23 +24,31 @@ def test_medoid_is_a_sample_of_the_larger_cluster_never_the_mean_of_two():
 
 
 def test_candidates_answer_the_medoid_of_the_same_draws(tiny_samples):
-    """K candidates of one observation are the K answers of K copies of it drawn from the
-    same noise, and the answer is their medoid."""
+    """The K candidates of each observation are the answers for K copies of it drawn from
+    the same noise, and each observation gets the medoid of its own K (in metres)."""
     K = 5
     policy = Bi3DPolicy(tiny_config())
     policy.fit_stats(tiny_samples)
     model = policy.model.eval()
-    one = policy.collate([policy.make_dataset(tiny_samples)[2]])
-    copies = {k: (v.repeat(K, *[1] * (v.dim() - 1)) if torch.is_tensor(v) else v * K)
-              for k, v in one.items()}
+    ds = policy.make_dataset(tiny_samples)
+    two = policy.collate([ds[1], ds[2]])  # two different observations
+
+    def each_k_times(v):
+        return (v.repeat_interleave(K, dim=0) if torch.is_tensor(v)
+                else [x for x in v for _ in range(K)])
+
+    copies = {k: each_k_times(v) for k, v in two.items()}
     each = model.sample(copies, generator=torch.Generator().manual_seed(7), candidates=1)
-    best = model.sample(one, generator=torch.Generator().manual_seed(7), candidates=K)
-    positions = each["pos"].numpy()  # (K, A, 3)
-    spread = np.linalg.norm(positions[:, None] - positions[None], axis=-1).sum(-1)  # (K, K)
-    assert np.ptp(positions, axis=0).max() > 1e-3  # the draws differ
-    medoid = int(spread.sum(1).argmin())
-    for key in ("pos", "rot6d", "open", "ignore"):
-        torch.testing.assert_close(best[key][0], each[key][medoid], rtol=1e-4, atol=1e-5)
+    best = model.sample(two, generator=torch.Generator().manual_seed(7), candidates=K)
+    for b in range(2):
+        positions = each["pos"][b * K:(b + 1) * K].numpy()  # (K, A, 3)
+        assert np.ptp(positions, axis=0).max() > 1e-3  # the draws differ
+        spread = np.linalg.norm(positions[:, None] - positions[None], axis=-1).sum(-1)
+        medoid = b * K + int(spread.sum(1).argmin())
+        for key in ("pos", "rot6d", "open", "ignore"):
+            torch.testing.assert_close(best[key][b], each[key][medoid], rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="at least 1"):
+        model.sample(two, candidates=0)
 
 
 def test_candidates_are_an_inference_choice_a_checkpoint_loads_with(tiny_samples, tmp_path):

@@ -27,7 +27,7 @@ import numpy as np
 
 from bi3d import robot
 from bi3d.codes import PlanStatusCode  # shared with the nodes and the evaluator
-from bi3d.planning.collision_world import CollisionWorld
+from bi3d.planning.collision_world import ARM_BODY, CollisionWorld
 from bi3d.planning.config import PlannerConfig
 from bi3d.planning.holding import closed_grippers, set_scene
 from bi3d.planning.ik import IKFailure, IKSolution, PandaIK
@@ -106,11 +106,9 @@ class PreparedGoal:
 
 
 def _between_arms_only(pairs: Sequence[tuple[str, str]]) -> bool:
-    """Whether every colliding body pair is one link of each arm (nothing else touches)."""
-    def arm(body: str) -> str:
-        return body.split("/", 1)[0]
-
-    return bool(pairs) and all({arm(a), arm(b)} == {"left_arm", "right_arm"} for a, b in pairs)
+    """Whether every colliding body pair is the two arms (nothing else touches)."""
+    arms = set(ARM_BODY.values())
+    return bool(pairs) and all({a, b} == arms for a, b in pairs)
 
 
 def separated(targets: list[Target], distance: float) -> list[Target]:
@@ -120,6 +118,16 @@ def separated(targets: list[Target], distance: float) -> list[Target]:
     gap = right - left
     unit = gap / max(float(np.linalg.norm(gap)), 1e-9)
     return [(left - unit * distance / 2, lq), (right + unit * distance / 2, rq)]
+
+
+def separation_steps(farthest: float) -> list[float]:
+    """The separations (m) tried, nearest first: every ``GOAL_SEPARATION_STEP`` up to
+    ``farthest``, and ``farthest`` itself."""
+    count = int(farthest / GOAL_SEPARATION_STEP + 1e-9)
+    steps = [round(k * GOAL_SEPARATION_STEP, 6) for k in range(1, count + 1)]
+    if farthest > 0 and (not steps or steps[-1] < farthest - 1e-9):
+        steps.append(float(farthest))
+    return steps
 
 
 # A motion stage: (start (14,), goal (14,), timing) -> (path (K, 14), sampled, direct).
@@ -132,6 +140,15 @@ class PlanFailedError(Exception):
     def __init__(self, result: PlanResult) -> None:
         super().__init__(result.message)
         self.result = result
+
+
+class GoalInCollisionError(PlanFailedError):
+    """GOAL_IN_COLLISION from the IK goal search; ``arms_meet``: some IK solution pair
+    collided only arm against arm (what moving the hands apart can free)."""
+
+    def __init__(self, result: PlanResult, arms_meet: bool) -> None:
+        super().__init__(result)
+        self.arms_meet = arms_meet
 
 
 class BimanualPlanner:
@@ -332,35 +349,36 @@ class BimanualPlanner:
 
     def _separated_goal(self, start: np.ndarray,
                         targets: list[Target]) -> tuple[np.ndarray, float]:
-        """``_goal`` and 0; but where every IK solution pair puts the two arms into each
-        other and into nothing else, the goal of the targets moved apart (``separated``) in
-        steps of ``GOAL_SEPARATION_STEP`` up to ``config.goal_separation``, and that
-        distance. A learned policy's two hands meet a centimetre or two too close where the
-        demos pass near each other (a handover, both hands on one box): the nearest free
-        goal serves the intent better than stopping. Otherwise the first failure stands."""
+        """``_goal`` and 0; but where some IK solution pair collided only arm against arm,
+        the goal of the targets moved apart (``separated``) by the least of
+        ``separation_steps`` that frees it, and that distance. A learned policy's two hands
+        meet a centimetre or two too close where the demos pass near each other (a
+        handover, both hands at one box): the nearest free goal serves the intent better
+        than stopping. Otherwise the first failure stands, its message saying what the
+        separations met."""
         try:
             return self._goal(start, targets), 0.0
-        except PlanFailedError as failure:
-            original = failure
-            result = failure.result
-            if (result.status != PlanStatusCode.GOAL_IN_COLLISION
-                    or not _between_arms_only(result.colliding_bodies)):
+        except GoalInCollisionError as failure:
+            if not failure.arms_meet:
                 raise
-        farthest = self.config.goal_separation
-        distances = [float(d) for d in np.arange(GOAL_SEPARATION_STEP, farthest + 1e-9,
-                                                 GOAL_SEPARATION_STEP)]
-        if farthest and (not distances or distances[-1] < farthest - 1e-9):
-            distances.append(farthest)
+            original = failure
+        distances = separation_steps(self.config.goal_separation)
+        if not distances:
+            raise original
+        tried = 0.0
         for distance in distances:
             try:
                 return self._goal(start, separated(targets, distance)), distance
-            except PlanFailedError as failure:
-                if failure.result.status != PlanStatusCode.GOAL_IN_COLLISION:
-                    break  # moved out of reach: further is no better
-        if distances:
-            original.result.message += (
-                f"; the hands' targets up to {100 * self.config.goal_separation:.1f} cm "
-                "further apart collided too")
+            except GoalInCollisionError:
+                tried = distance
+            except PlanFailedError:  # out of reach: further apart is no better
+                original.result.message += (
+                    (f"; the hands' targets up to {100 * tried:.1f} cm further apart collided "
+                     "too, and " if tried else "; ")
+                    + f"{100 * distance:.1f} cm further apart they were out of reach")
+                raise original from None
+        original.result.message += (f"; the hands' targets up to {100 * tried:.1f} cm further "
+                                    "apart collided too")
         raise original
 
     def _goal(self, start: np.ndarray, targets: list[Target]) -> np.ndarray:
@@ -400,6 +418,7 @@ class BimanualPlanner:
             )
         first = np.concatenate([sols[0][0], sols[1][0]])
         tried: set[tuple[int, int]] = set()
+        arms_meet = False  # some pair collided only arm against arm
         # Widen the pool of IK solutions of the arms in collision until a pair is free.
         while True:
             involved: set[int] = set()
@@ -411,19 +430,22 @@ class BimanualPlanner:
                     goal = np.concatenate([sols[0][a], sols[1][b]])
                     if self.world.is_valid(goal):
                         return goal
-                    bodies = {n for pair in self.world.collisions(goal) for n in pair}
+                    pairs = self.world.collisions(goal)
+                    arms_meet = arms_meet or _between_arms_only(pairs)
+                    bodies = {n for pair in pairs for n in pair}
                     involved |= {i for i, arm in enumerate(robot.ARMS) if f"{arm}_arm" in bodies}
             grown = [more(i) for i in sorted(involved or {0, 1})]
             if not any(grown) and not (involved and any(more(i) for i in (0, 1))):
                 break
-        raise PlanFailedError(
+        raise GoalInCollisionError(
             PlanResult(
                 PlanStatusCode.GOAL_IN_COLLISION,
                 f"goal configuration in collision ({len(tried)} IK solution pairs tried): "
                 f"{self.world.describe(first)}",
                 goal_q=first,
                 colliding_bodies=self.world.collisions(first),
-            )
+            ),
+            arms_meet,
         )
 
     def simplify_checked(self, raw: np.ndarray, is_valid: Checker, resolution: float) -> np.ndarray:

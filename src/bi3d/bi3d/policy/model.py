@@ -103,7 +103,7 @@ class Context:
 
 
 def medoid_index(pos: Tensor) -> Tensor:
-    """pos (B, K, A, 3) -> (B,) long: per observation, the candidate whose summed distance
+    """pos (B, K, A, 3) world m -> (B,) long: per observation, the candidate whose summed distance
     to the other candidates (both arms' positions added) is smallest. A sample of the
     distribution's bulk, never an average of two modes (which can be a keypose no demo
     has, between two buttons)."""
@@ -335,7 +335,9 @@ class Bi3DDiffuserActor(nn.Module):
         dc = self.cfg.diffusion
         sampler = sampler or dc.sampler
         steps = steps or dc.sampler_steps
-        K = candidates or dc.candidates
+        K = dc.candidates if candidates is None else candidates
+        if K < 1:
+            raise ValueError(f"candidates={K}: draw at least 1 keypose pair per observation")
         ctx = self.encode(batch)
         B = batch["rgb"].shape[0]
         if K > 1:
@@ -349,8 +351,9 @@ class Bi3DDiffuserActor(nn.Module):
             batch["rgb"].device,
             generator,
         )
-        if K > 1:
-            pick = medoid_index(pos.view(B, K, self.num_arms, 3))
+        if K > 1:  # the medoid in metres: the normalised axes have unequal scales
+            world = self.denormalize_pos(pos).reshape(B, K, self.num_arms, 3)
+            pick = medoid_index(world)
             rows = torch.arange(B, device=pick.device) * K + pick
             pos, rot, open_logit, ignore_logit = (
                 x[rows] for x in (pos, rot, open_logit, ignore_logit))
