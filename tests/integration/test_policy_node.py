@@ -100,18 +100,24 @@ def _assert_is_the_policys_answer(msg: BimanualKeypose, observation: Observation
     assert (got.gripper_open, got.ignore_collision) == (want.gripper_open, want.ignore_collision)
 
 
+def _first_answer(probe: TopicProbe):
+    """Publish the first observation once the node listens; -> (its publisher, the
+    observation, the NONE status answering it, the keypose answering it)."""
+    probe.wait_for_subscribers(topics.OBSERVATION)
+    pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
+    first = _observation(seed=1, step=0)
+    pub.publish(first)
+    status = _status_for(probe, 0)
+    assert status.error_code == PolicyStatus.NONE, status.error_msg
+    return pub, first, status, probe.wait_for_messages(topics.KEYPOSE, 1)[0]
+
+
 def test_candidates_parameter_answers_the_medoid_of_that_many_draws(tmp_path, checkpoint):
     node = NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}", "-p", "candidates:=6"],
                        tmp_path / "policy.log")
     probe = _probe()
     try:
-        probe.wait_for_subscribers(topics.OBSERVATION)
-        pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
-        first = _observation(seed=1, step=0)
-        pub.publish(first)
-        status = _status_for(probe, 0)
-        assert status.error_code == PolicyStatus.NONE, status.error_msg
-        keypose = probe.wait_for_messages(topics.KEYPOSE, 1)[0]
+        _, first, _, keypose = _first_answer(probe)
         _assert_is_the_policys_answer(keypose, first, checkpoint, candidates=6)
     finally:
         probe.close()
@@ -122,15 +128,9 @@ def test_observation_gives_keypose_and_bad_observations_give_errors(tmp_path, ch
     node = NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}"], tmp_path / "policy.log")
     probe = _probe()
     try:
-        probe.wait_for_subscribers(topics.OBSERVATION)
-        pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
-        first = _observation(seed=1, step=0)
-        pub.publish(first)
-        status = _status_for(probe, 0)
-        assert status.error_code == PolicyStatus.NONE, status.error_msg
+        pub, first, status, keypose = _first_answer(probe)
         assert status.state == PolicyStatus.STATE_READY
         assert status.policy_name == "bi3d_diffuser_actor"
-        keypose = probe.wait_for_messages(topics.KEYPOSE, 1)[0]
         _assert_is_the_policys_answer(keypose, first, checkpoint)
 
         pub.publish(_observation(seed=2, step=1, nan_depth=True))
@@ -197,14 +197,8 @@ def test_peract2_checkpoint_is_served_unchanged(tmp_path):
     node = NodeProcess("policy", ["-p", f"checkpoint:={checkpoint}"], tmp_path / "policy.log")
     probe = _probe()
     try:
-        probe.wait_for_subscribers(topics.OBSERVATION)
-        pub = probe.publisher(Observation, topics.OBSERVATION, qos.OBSERVATION)
-        first = _observation(seed=1, step=0)
-        pub.publish(first)
-        status = _status_for(probe, 0)
-        assert status.error_code == PolicyStatus.NONE, status.error_msg
+        _, first, status, keypose = _first_answer(probe)
         assert status.policy_name == "peract2"
-        keypose = probe.wait_for_messages(topics.KEYPOSE, 1)[0]
         _assert_is_the_policys_answer(keypose, first, checkpoint, "peract2")
     finally:
         probe.close()
