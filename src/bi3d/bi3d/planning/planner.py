@@ -3,7 +3,8 @@
 Pipeline of ``plan``: validate input -> mirror the scene in the collision world (holding
 inferred, ignore-collision flags per arm) -> check the start, allowing the robot's existing
 contacts with objects and the table up to ``start_contact_depth`` -> IK per arm
-(collision-free goal over a few IK solutions) -> straight-line attempt, else OMPL
+(collision-free goal over a few IK solutions; where only the two arms meet, the hands'
+targets moved apart up to ``goal_separation``) -> straight-line attempt, else OMPL
 RRTConnect in 14-D -> simplify -> re-check every interpolated point ->
 time-parameterise (toppra, blending through vertices where the blend is collision-free)
 -> append the gripper action. As in PerAct/RLBench, the gripper action of
