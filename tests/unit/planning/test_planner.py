@@ -394,7 +394,7 @@ def test_hands_that_meet_inside_an_object_move_no_target(planner):
 
 
 def test_separation_steps_reach_the_farthest_exactly():
-    from bi3d.planning.planner import separation_steps
+    from bi3d.planning.goal_separation import separation_steps
 
     assert separation_steps(0.0) == []
     assert separation_steps(0.012) == [0.005, 0.01, 0.012]

@@ -28,8 +28,14 @@ import numpy as np
 
 from bi3d import robot
 from bi3d.codes import PlanStatusCode  # shared with the nodes and the evaluator
-from bi3d.planning.collision_world import ARM_BODY, CollisionWorld
+from bi3d.planning.collision_world import CollisionWorld
 from bi3d.planning.config import PlannerConfig
+from bi3d.planning.goal_separation import (
+    between_arms_only,
+    separated,
+    separation_note,
+    separation_steps,
+)
 from bi3d.planning.holding import closed_grippers, set_scene
 from bi3d.planning.ik import IKFailure, IKSolution, PandaIK
 from bi3d.planning.rrt import (
@@ -45,7 +51,6 @@ from bi3d.planning.validation import LOWER14, UPPER14, InvalidInputError, Target
 from bi3d.types import BimanualKeyposeData, JointTrajectoryData, SceneObjectState
 
 N = robot.NUM_ARM_JOINTS
-GOAL_SEPARATION_STEP = 0.005  # m between the separations tried (PlannerConfig.goal_separation)
 # A time-parameterised path sampled at the control period: times (T,), q, qd, qdd (T, 14).
 Sampled = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -104,31 +109,6 @@ class PreparedGoal:
     goal: np.ndarray  # (14,) collision-free IK goal
     fingers: np.ndarray  # (4,) finger joints at the start
     separation: float = 0.0  # m the hands' targets were moved apart (see _separated_goal)
-
-
-def _between_arms_only(pairs: Sequence[tuple[str, str]]) -> bool:
-    """Whether every colliding body pair is the two arms (nothing else touches)."""
-    arms = set(ARM_BODY.values())
-    return bool(pairs) and all({a, b} == arms for a, b in pairs)
-
-
-def separated(targets: list[Target], distance: float) -> list[Target]:
-    """The two TCP targets moved ``distance`` (m) further apart, each by half along the
-    line between them; orientations kept."""
-    (left, lq), (right, rq) = targets
-    gap = right - left
-    unit = gap / max(float(np.linalg.norm(gap)), 1e-9)
-    return [(left - unit * distance / 2, lq), (right + unit * distance / 2, rq)]
-
-
-def separation_steps(farthest: float) -> list[float]:
-    """The separations (m) tried, nearest first: every ``GOAL_SEPARATION_STEP`` up to
-    ``farthest``, and ``farthest`` itself."""
-    count = int(farthest / GOAL_SEPARATION_STEP + 1e-9)
-    steps = [round(k * GOAL_SEPARATION_STEP, 6) for k in range(1, count + 1)]
-    if farthest > 0 and (not steps or steps[-1] < farthest - 1e-9):
-        steps.append(float(farthest))
-    return steps
 
 
 # A motion stage: (start (14,), goal (14,), timing) -> (path (K, 14), sampled, direct).
@@ -366,20 +346,16 @@ class BimanualPlanner:
         distances = separation_steps(self.config.goal_separation)
         if not distances:
             raise original
-        tried = 0.0
+        collided = 0.0
         for distance in distances:
             try:
                 return self._goal(start, separated(targets, distance)), distance
             except GoalInCollisionError:
-                tried = distance
+                collided = distance
             except PlanFailedError:  # out of reach: further apart is no better
-                original.result.message += (
-                    (f"; the hands' targets up to {100 * tried:.1f} cm further apart collided "
-                     "too, and " if tried else "; ")
-                    + f"{100 * distance:.1f} cm further apart they were out of reach")
+                original.result.message += separation_note(collided, distance)
                 raise original from None
-        original.result.message += (f"; the hands' targets up to {100 * tried:.1f} cm further "
-                                    "apart collided too")
+        original.result.message += separation_note(collided)
         raise original
 
     def _goal(self, start: np.ndarray, targets: list[Target]) -> np.ndarray:
@@ -432,7 +408,7 @@ class BimanualPlanner:
                     if self.world.is_valid(goal):
                         return goal
                     pairs = self.world.collisions(goal)
-                    arms_meet = arms_meet or _between_arms_only(pairs)
+                    arms_meet = arms_meet or between_arms_only(pairs)
                     bodies = {n for pair in pairs for n in pair}
                     involved |= {i for i, arm in enumerate(robot.ARMS) if f"{arm}_arm" in bodies}
             grown = [more(i) for i in sorted(involved or {0, 1})]
