@@ -126,3 +126,7 @@ def test_planner_and_sampling_options_reach_the_worker(tmp_path):
         worker.planner.close()
     with pytest.raises(SystemExit):  # sampling options are for a policy, not the expert
         main(["--agent", EXPERT, "--candidates", "4", "--out", str(tmp_path)])
+    checkpoint = tmp_path / "any.pt"
+    checkpoint.write_bytes(b"")
+    with pytest.raises(SystemExit):  # refused before any worker loads it
+        main(["--agent", str(checkpoint), "--candidates", "0", "--out", str(tmp_path)])

@@ -37,6 +37,7 @@ from bi3d.eval.benchmark import BENCHMARKS, BenchmarkProtocol, EpisodeSpec, Spli
 from bi3d.eval.closed_loop import EpisodeResult, StageTimes
 from bi3d.eval.parallel import Engine, ParallelConfig, run_parallel
 from bi3d.eval.report import markdown_table, write_report
+from bi3d.policy.config import MAX_CANDIDATES
 
 EXPERT_MOTION = "expert-motion"
 EXPERT = "expert"
@@ -181,6 +182,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         p.error(f"--agent {args.agent!r} is neither an expert nor a checkpoint file")
     if args.candidates is not None and args.agent in (EXPERT, EXPERT_MOTION):
         p.error("--candidates is for a policy checkpoint, not the expert")
+    if args.candidates is not None and not 1 <= args.candidates <= MAX_CANDIDATES:
+        p.error(f"--candidates must be in [1, {MAX_CANDIDATES}]")
     try:
         args.parallel = ParallelConfig(args.workers, Engine(args.engine), args.ray_address)
     except ValueError as err:

@@ -30,6 +30,7 @@ from bi3d.data.demos import read_episode_samples
 from bi3d.eval.benchmark import scored_arms
 from bi3d.eval.keypose_views import save_prediction_views
 from bi3d.eval.offline import markdown_scores, score_keypose, summarize_scores, voxel_edges
+from bi3d.policy.config import MAX_CANDIDATES
 from bi3d.policy.loading import load_policy
 from bi3d.sim.workspace import ACTION_VOLUME
 
@@ -57,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pictures", type=int, default=4,
                         help="save camera views with predicted keyposes for this many bags")
     args = parser.parse_args(argv)
+    if args.candidates is not None and not 1 <= args.candidates <= MAX_CANDIDATES:
+        parser.error(f"--candidates must be in [1, {MAX_CANDIDATES}]")
     import torch
 
     torch.set_num_threads(args.threads)
