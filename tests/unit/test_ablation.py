@@ -153,3 +153,35 @@ def test_train_threads_set_how_a_row_computes_not_which_row_it_is(tmp_path):
         {"iterations": 10, "train_args": [*spec.train_args(row), "--se3-yaw", "10"]}))
     with pytest.raises(ValueError, match="another slug"):
         ablation.row_done(spec, row, report)
+
+
+def test_offline_scores_are_of_the_specs_tasks_and_their_bags_are_checked_first(
+        tmp_path, monkeypatch, capsys):
+    """A folder of every task's evaluation demos scores only the spec's tasks; one with none
+    of them is refused before an hour of training, not after it."""
+    from bi3d.data.bags import BagWriter
+    from bi3d.eval import ablation, offline_cli
+
+    spec_file = tmp_path / "spec.json"
+    spec_file.write_text(json.dumps(_spec()))
+    with BagWriter(tmp_path / "eval" / "sweep", {"task": "sweep_to_dustpan", "seed": "1"}):
+        pass
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained with no offline bags of its tasks")
+
+    monkeypatch.setattr(ablation.subprocess, "run", no_training)
+    assert ablation.main(["--spec", str(spec_file), "--bags", str(tmp_path / "train"),
+                          "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
+                          "--offline-bags", str(tmp_path / "eval")]) == 2
+    assert "--offline-bags: no bags of tasks ['lift_ball', 'push_box']" in capsys.readouterr().err
+
+    seen = []
+    monkeypatch.setattr(offline_cli, "main", lambda argv: seen.append(argv) or 0)
+    spec = AblationSpec.from_dict(_spec())
+    ablation.score_offline(spec, tmp_path / "run", tmp_path / "out" / "ref", [tmp_path / "eval"])
+    argv = seen[0]
+    assert argv[argv.index("--tasks") + 1:argv.index("--out")] == ["lift_ball", "push_box"]
+    monkeypatch.setattr(offline_cli, "main", lambda argv: 2)
+    with pytest.raises(RuntimeError, match="bi3d_offline_eval failed for ref"):
+        ablation.score_offline(spec, tmp_path / "run", tmp_path / "out" / "ref", [])

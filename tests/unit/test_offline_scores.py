@@ -90,7 +90,7 @@ def test_offline_eval_runs_a_peract2_checkpoint_with_both_metrics(tmp_path):
     delta = 100 * (errors[1] + errors[2]) / 2  # in voxels of 1 cm
     out = tmp_path / "eval"
     main(["--checkpoint", str(ckpt), "--bags", str(bag.path), "--out", str(out),
-          "--pictures", "1", "--voxel-threshold", f"{delta:.6f}"])
+          "--pictures", "1", "--voxel-threshold", f"{delta:.6f}", "--tasks", "synthetic_boxes"])
     summary = json.loads((out / "offline.json").read_text())["summary"]
     assert summary["overall"]["keyposes"] == 2
     assert summary["voxel_size_m"] == pytest.approx([0.01, 0.01, 0.01])
@@ -127,3 +127,18 @@ def test_scores_that_know_their_step_are_also_summarised_per_step():
     assert "| t | 0 | 1 | 0% | 0% | 40.0 | 40.0 | - |" in markdown_scores(one_arm, "t")
     # Scores without a step (older callers) add no per-step table.
     assert "steps" not in summarize_scores([score_keypose("t", target, target)])
+
+
+def test_offline_eval_scores_only_the_named_tasks_bags(tmp_path, capsys):
+    """--tasks keeps a task's bags of a mixed folder; none of them is a clear error, said
+    before a checkpoint is loaded (this one does not exist)."""
+    from view.conftest import write_synthetic_bag  # tests/unit/view
+
+    from bi3d.eval.offline_cli import main
+
+    write_synthetic_bag(tmp_path / "demos" / "syn-3")
+    code = main(["--checkpoint", str(tmp_path / "none.pt"), "--bags", str(tmp_path / "demos"),
+                 "--tasks", "lift_ball", "--out", str(tmp_path / "eval")])
+    assert code == 2
+    assert "no bags of tasks ['lift_ball']" in capsys.readouterr().err
+    assert not (tmp_path / "eval").exists()

@@ -243,3 +243,14 @@ def find_bags(paths: list[Path | str]) -> list[Path]:
     if not out:
         raise FileNotFoundError(f"no bags found in {[str(p) for p in paths]}")
     return out
+
+
+def find_task_bags(paths: list[Path | str], tasks: list[str]) -> list[Path]:
+    """The bags of ``find_bags(paths)`` whose metadata names one of ``tasks``, sorted: a
+    demo folder may hold more tasks than a run is about."""
+    wanted = set(tasks)
+    out = [bag for bag in find_bags(paths) if bag_metadata(bag).get("task") in wanted]
+    if not out:
+        raise FileNotFoundError(
+            f"no bags of tasks {sorted(wanted)} in {[str(p) for p in paths]}")
+    return out

@@ -45,6 +45,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from bi3d.data.bags import find_task_bags
 from bi3d.eval.benchmark import BENCHMARKS, Split
 from bi3d.policy.interface import load_checkpoint
 
@@ -189,13 +190,17 @@ def save_training_summary(spec: AblationSpec, row: AblationRow, run: Path,
     return summary
 
 
-def score_offline(run: Path, report: Path, bags: list[Path]) -> None:
-    """The run's final checkpoint on ``bags`` (bi3d_offline_eval) into REPORT/offline/."""
+def score_offline(spec: AblationSpec, run: Path, report: Path, bags: list[Path]) -> None:
+    """The run's final checkpoint on the spec's tasks' bags under ``bags``
+    (bi3d_offline_eval) into REPORT/offline/."""
     from bi3d.eval import offline_cli
 
     print(f"[ablation] {report.name}: offline keyposes", flush=True)
-    offline_cli.main(["--checkpoint", str(run / "checkpoint_last.pt"), "--bags",
-                      *map(str, bags), "--out", str(report / OFFLINE), "--pictures", "0"])
+    code = offline_cli.main(["--checkpoint", str(run / "checkpoint_last.pt"), "--bags",
+                             *map(str, bags), "--tasks", *spec.tasks,
+                             "--out", str(report / OFFLINE), "--pictures", "0"])
+    if code:
+        raise RuntimeError(f"bi3d_offline_eval failed for {report.name} ({code})")
 
 
 def offline_overall(report: Path) -> dict:
@@ -299,8 +304,9 @@ def main(argv: list[str] | None = None) -> int:
                         "overrides; default: the spec's). How a row computes, not what it "
                         "learns: finished rows count whichever it was")
     p.add_argument("--offline-bags", nargs="+", type=Path,
-                   help="also score each row's final checkpoint offline on these demo bags "
-                        "(bi3d_offline_eval: the expert's demos of the evaluation episodes), "
+                   help="also score each row's final checkpoint offline on the spec's tasks' "
+                        "demo bags among these (bi3d_offline_eval: the expert's demos of the "
+                        "evaluation episodes; a folder may hold other tasks' too), "
                         "into OUT/<slug>/offline/: a signal where closed-loop success is "
                         "still near zero")
     args = p.parse_args(argv)
@@ -310,6 +316,12 @@ def main(argv: list[str] | None = None) -> int:
             row_done(spec, row, args.out / row.slug)
     except (OSError, ValueError) as err:
         print(f"error: {args.spec}: {err}", file=sys.stderr)
+        return 2
+    try:  # missing offline bags are refused before any training, not after an hour of it
+        if args.offline_bags:
+            find_task_bags(args.offline_bags, spec.tasks)
+    except FileNotFoundError as err:
+        print(f"error: --offline-bags: {err}", file=sys.stderr)
         return 2
     from bi3d.eval.benchmark_cli import RunConfig, run_benchmark
     from bi3d.eval.parallel import ParallelConfig
@@ -330,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
                     and trained_iterations(run) >= spec.iterations):
                 save_training_summary(spec, row, run, report)  # add the flags it lacks
             if args.offline_bags and not (report / OFFLINE / "offline.json").is_file():
-                score_offline(run, report, args.offline_bags)
+                score_offline(spec, run, report, args.offline_bags)
             continue
         trained_now = trained_iterations(run) < spec.iterations
         if trained_now:
@@ -349,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
         save_training_summary(spec, row, run, report,
                               args.train_threads if trained_now else None)
         if args.offline_bags and (trained_now or not (report / OFFLINE / "offline.json").is_file()):
-            score_offline(run, report, args.offline_bags)
+            score_offline(spec, run, report, args.offline_bags)
     done_rows = [(row, json.loads((args.out / row.slug / "results.json").read_text())["summary"],
                   {**json.loads((args.out / row.slug / TRAINING_SUMMARY).read_text()),
                    **offline_overall(args.out / row.slug)})

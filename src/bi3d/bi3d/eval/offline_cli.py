@@ -25,7 +25,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from bi3d.data.bags import find_bags
+from bi3d.data.bags import find_bags, find_task_bags
 from bi3d.data.demos import read_episode_samples
 from bi3d.eval.benchmark import scored_arms
 from bi3d.eval.keypose_views import save_prediction_views
@@ -40,6 +40,9 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, type=Path)
     parser.add_argument("--bags", nargs="+", required=True, type=Path)
+    parser.add_argument("--tasks", nargs="+",
+                        help="only the bags of these tasks (their metadata's task; "
+                             "default: every bag)")
     parser.add_argument("--threshold", type=float, default=0.05, help="metres")
     parser.add_argument("--voxel-threshold", type=float, default=5.2,
                         help="voxels (VLMbench re-implementation of PerAct: 5.2 at 100³)")
@@ -60,6 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.candidates is not None and not 1 <= args.candidates <= MAX_CANDIDATES:
         parser.error(f"--candidates must be in [1, {MAX_CANDIDATES}]")
+    try:
+        bags = find_task_bags(args.bags, args.tasks) if args.tasks else find_bags(args.bags)
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     import torch
 
     torch.set_num_threads(args.threads)
@@ -69,7 +77,6 @@ def main(argv: list[str] | None = None) -> int:
     volume = tuple(args.voxel_volume)
     edges = voxel_edges(volume, args.voxel_grid)
     scores = []
-    bags = find_bags(args.bags)
     args.out.mkdir(parents=True, exist_ok=True)
     pictured: set[str] = set()
     for i, bag in enumerate(tqdm(bags, desc="bags", unit="bag")):
