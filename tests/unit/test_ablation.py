@@ -26,6 +26,20 @@ def test_shipped_specs_are_valid():
         assert spec.rows[0].args == (), f"{f.name}: the first row is the unchanged reference"
 
 
+def test_a_slug_shared_by_shipped_specs_trains_the_same_way_in_each():
+    """Specs share --out and so rows (the scaling curve's 100-demo point is an ablation
+    row): a shared slug must train with the same flags, or the second spec is refused."""
+    seen: dict[str, tuple[str, list[str]]] = {}
+    for f in sorted((ROOT / "config" / "ablations").glob("*.json")):
+        spec = AblationSpec.from_dict(json.loads(f.read_text()))
+        if spec.iterations != 4000:  # the 1500-iteration spec writes to its own folder
+            continue
+        for row in spec.rows:
+            first = seen.setdefault(row.slug, (f.name, spec.train_args(row)))
+            assert first[1] == spec.train_args(row), f"{row.slug}: {first[0]} vs {f.name}"
+    assert {"grounded_demos10", "no_se3_grounded"} <= set(seen)
+
+
 def test_every_row_gets_the_same_data_tasks_and_budget_then_its_own_flags(tmp_path):
     spec = AblationSpec.from_dict(_spec())
     cmd = train_command(spec, spec.rows[1], [tmp_path / "bags"], tmp_path / "run")
