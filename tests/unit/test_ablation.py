@@ -28,16 +28,19 @@ def test_shipped_specs_are_valid():
 
 def test_a_slug_shared_by_shipped_specs_trains_the_same_way_in_each():
     """Specs share --out and so rows (the scaling curve's 100-demo point is an ablation
-    row): a shared slug must train with the same flags, or the second spec is refused."""
-    seen: dict[str, tuple[str, list[str]]] = {}
+    row, its 10-demo point the 10-demo spec's reference): a shared slug must be the same
+    run and evaluation in each, or the second spec retrains it or is refused."""
+    by_slug: dict[tuple[int, str], list[tuple[str, tuple]]] = {}
     for f in sorted((ROOT / "config" / "ablations").glob("*.json")):
         spec = AblationSpec.from_dict(json.loads(f.read_text()))
-        if spec.iterations != 4000:  # the 1500-iteration spec writes to its own folder
-            continue
-        for row in spec.rows:
-            first = seen.setdefault(row.slug, (f.name, spec.train_args(row)))
-            assert first[1] == spec.train_args(row), f"{row.slug}: {first[0]} vs {f.name}"
-    assert {"grounded_demos10", "no_se3_grounded"} <= set(seen)
+        for row in spec.rows:  # the iteration budget names the folder the specs write to
+            by_slug.setdefault((spec.iterations, row.slug), []).append(
+                (f.name, (spec.benchmark, spec.episodes, spec.train_args(row))))
+    for (_, slug), uses in by_slug.items():
+        assert all(run == uses[0][1] for _, run in uses), f"{slug}: {uses}"
+    shared = {slug: [name for name, _ in uses] for (_, slug), uses in by_slug.items()}
+    assert shared["no_se3_grounded"] == ["bi3d_4task.json", "bi3d_4task_scaling.json"]
+    assert shared["grounded_demos10"] == ["bi3d_4task_demos10.json", "bi3d_4task_scaling.json"]
 
 
 def test_every_row_gets_the_same_data_tasks_and_budget_then_its_own_flags(tmp_path):
@@ -189,6 +192,13 @@ def test_offline_scores_are_of_the_specs_tasks_and_their_bags_are_checked_first(
                           "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
                           "--offline-bags", str(tmp_path / "eval")]) == 2
     assert "--offline-bags: no bags of tasks ['lift_ball', 'push_box']" in capsys.readouterr().err
+    # One of the two tasks is not enough: the offline column would average other tasks.
+    with BagWriter(tmp_path / "eval" / "ball", {"task": "lift_ball", "seed": "1"}):
+        pass
+    assert ablation.main(["--spec", str(spec_file), "--bags", str(tmp_path / "train"),
+                          "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
+                          "--offline-bags", str(tmp_path / "eval")]) == 2
+    assert "no bags of tasks ['push_box']" in capsys.readouterr().err
 
     seen = []
     monkeypatch.setattr(offline_cli, "main", lambda argv: seen.append(argv) or 0)

@@ -74,7 +74,11 @@ def test_offline_eval_runs_a_peract2_checkpoint_with_both_metrics(tmp_path):
     from bi3d.policy.peract_config import InputConfig, PerActConfig, PerceiverConfig, VoxelConfig
     from bi3d.policy.synthetic import make_samples
 
-    bag = write_synthetic_bag(tmp_path / "syn-3")
+    from bi3d.data.bags import BagWriter
+
+    bag = write_synthetic_bag(tmp_path / "demos" / "syn-3")
+    with BagWriter(tmp_path / "demos" / "other", {"task": "lift_ball", "seed": "1"}):
+        pass  # another task's bag in the same folder: --tasks leaves it out
     cfg = PerActConfig(vision=InputConfig(cameras=CAMERAS, image_size=IMAGE_SIZE),
                        language=LanguageConfig(backend="hash"),
                        voxel=VoxelConfig(grid_size=10, patch_size=5),
@@ -89,13 +93,14 @@ def test_offline_eval_runs_a_peract2_checkpoint_with_both_metrics(tmp_path):
                     for obs, kp in read_episode_samples(bag.path) for a in range(2))
     delta = 100 * (errors[1] + errors[2]) / 2  # in voxels of 1 cm
     out = tmp_path / "eval"
-    main(["--checkpoint", str(ckpt), "--bags", str(bag.path), "--out", str(out),
+    main(["--checkpoint", str(ckpt), "--bags", str(tmp_path / "demos"), "--out", str(out),
           "--pictures", "1", "--voxel-threshold", f"{delta:.6f}", "--tasks", "synthetic_boxes"])
     summary = json.loads((out / "offline.json").read_text())["summary"]
     assert summary["overall"]["keyposes"] == 2
     assert summary["voxel_size_m"] == pytest.approx([0.01, 0.01, 0.01])
     assert summary["overall"]["within_voxels"] == 0.5
     assert summary["overall"]["both_arms_within_voxels"] <= 0.5
+    assert "on 1 bags" in (out / "offline.md").read_text()
     assert "both arms within" in (out / "offline.md").read_text().split("voxels |")[1]
     assert len(list(out.glob("prediction_synthetic_boxes_*.png"))) == 1  # with its Q-volume
 
@@ -129,9 +134,9 @@ def test_scores_that_know_their_step_are_also_summarised_per_step():
     assert "steps" not in summarize_scores([score_keypose("t", target, target)])
 
 
-def test_offline_eval_scores_only_the_named_tasks_bags(tmp_path, capsys):
-    """--tasks keeps a task's bags of a mixed folder; none of them is a clear error, said
-    before a checkpoint is loaded (this one does not exist)."""
+def test_offline_eval_refuses_tasks_without_bags_before_loading_a_checkpoint(tmp_path, capsys):
+    """A task named in --tasks with no bag is a clear error, said before a checkpoint is
+    loaded (this one does not exist)."""
     from view.conftest import write_synthetic_bag  # tests/unit/view
 
     from bi3d.eval.offline_cli import main

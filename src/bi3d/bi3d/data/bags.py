@@ -13,7 +13,8 @@ import contextlib
 import fcntl
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
@@ -245,12 +246,17 @@ def find_bags(paths: list[Path | str]) -> list[Path]:
     return out
 
 
-def find_task_bags(paths: list[Path | str], tasks: list[str]) -> list[Path]:
-    """The bags of ``find_bags(paths)`` whose metadata names one of ``tasks``, sorted: a
-    demo folder may hold more tasks than a run is about."""
+def find_task_bags(paths: Sequence[Path | str], tasks: Sequence[str]) -> list[Path]:
+    """The bags of ``find_bags(paths)`` (in its order, each once) whose metadata names one
+    of ``tasks``: a demo folder may hold more tasks than a run is about. Every task must
+    have a bag; a run on fewer tasks than it names would average over other ones."""
+    bags = list(dict.fromkeys(p.resolve() for p in find_bags(list(paths))))
+    task_of = {bag: bag_metadata(bag).get("task", "(no task)") for bag in bags}
+    missing = sorted(set(tasks) - set(task_of.values()))
+    if missing:
+        counts = Counter(task_of.values())
+        found = ", ".join(f"{task} x{n}" for task, n in sorted(counts.items()))
+        raise FileNotFoundError(f"no bags of tasks {missing} in {[str(p) for p in paths]} "
+                                f"(found: {found})")
     wanted = set(tasks)
-    out = [bag for bag in find_bags(paths) if bag_metadata(bag).get("task") in wanted]
-    if not out:
-        raise FileNotFoundError(
-            f"no bags of tasks {sorted(wanted)} in {[str(p) for p in paths]}")
-    return out
+    return [bag for bag in bags if task_of[bag] in wanted]

@@ -317,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as err:
         print(f"error: {args.spec}: {err}", file=sys.stderr)
         return 2
-    try:  # missing offline bags are refused before any training, not after an hour of it
+    try:  # offline bags lacking a task of the spec are refused before training, not after
         if args.offline_bags:
             find_task_bags(args.offline_bags, spec.tasks)
     except FileNotFoundError as err:
