@@ -67,14 +67,13 @@ def test_voxel_threshold_counts_in_voxels_of_the_volume():
 def test_offline_eval_runs_a_peract2_checkpoint_with_both_metrics(tmp_path):
     from view.conftest import CAMERAS, IMAGE_SIZE, write_synthetic_bag  # tests/unit/view
 
+    from bi3d.data.bags import BagWriter
     from bi3d.data.demos import read_episode_samples
     from bi3d.eval.offline_cli import main
     from bi3d.policy.config import LanguageConfig
     from bi3d.policy.peract import PerActPolicy
     from bi3d.policy.peract_config import InputConfig, PerActConfig, PerceiverConfig, VoxelConfig
     from bi3d.policy.synthetic import make_samples
-
-    from bi3d.data.bags import BagWriter
 
     bag = write_synthetic_bag(tmp_path / "demos" / "syn-3")
     with BagWriter(tmp_path / "demos" / "other", {"task": "lift_ball", "seed": "1"}):
