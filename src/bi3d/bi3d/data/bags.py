@@ -250,13 +250,13 @@ def find_task_bags(paths: Sequence[Path | str], tasks: Sequence[str]) -> list[Pa
     """The bags of ``find_bags(paths)`` (in its order, each once) whose metadata names one
     of ``tasks``: a demo folder may hold more tasks than a run is about. Every task must
     have a bag; a run on fewer tasks than it names would average over other ones."""
+    wanted = set(tasks)
     bags = list(dict.fromkeys(p.resolve() for p in find_bags(list(paths))))
     task_of = {bag: bag_metadata(bag).get("task", "(no task)") for bag in bags}
-    missing = sorted(set(tasks) - set(task_of.values()))
+    missing = sorted(wanted - set(task_of.values()))
     if missing:
         counts = Counter(task_of.values())
         found = ", ".join(f"{task} x{n}" for task, n in sorted(counts.items()))
         raise FileNotFoundError(f"no bags of tasks {missing} in {[str(p) for p in paths]} "
                                 f"(found: {found})")
-    wanted = set(tasks)
     return [bag for bag in bags if task_of[bag] in wanted]

@@ -41,8 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", required=True, type=Path)
     parser.add_argument("--bags", nargs="+", required=True, type=Path)
     parser.add_argument("--tasks", nargs="+",
-                        help="only the bags of these tasks (their metadata's task; "
-                             "default: every bag)")
+                        help="only the bags of these tasks (their metadata's task; each "
+                             "must have one; default: every bag)")
     parser.add_argument("--threshold", type=float, default=0.05, help="metres")
     parser.add_argument("--voxel-threshold", type=float, default=5.2,
                         help="voxels (VLMbench re-implementation of PerAct: 5.2 at 100³)")
