@@ -143,20 +143,32 @@ class SceneEncoder(nn.Module):
         self, rgb: Tensor, keys: list[str] | None, film: Tensor | None = None
     ) -> Tensor:
         """rgb (B, N, 3, H, W) float, film (B, E) or None -> (B, N, C, h, w)."""
+        if self.frozen and self.cfg.cache_frozen_features and keys is not None:
+            return self._cached_features(rgb, keys)
+        return self._backbone_features(rgb, film)
+
+    def _cached_features(self, rgb: Tensor, keys: list[str]) -> Tensor:
+        """rgb (B, N, 3, H, W) -> (B, N, C, h, w) of the frozen backbone, running it only on
+        the samples whose key is not cached yet. Computing just those (not the whole batch
+        whenever one key is new) makes the cache fill in one pass over the dataset: with
+        random batches, a batch with every key cached only becomes likely after most
+        samples have been drawn a few times."""
+        missing = [i for i, k in enumerate(keys) if k not in self._feature_cache]
+        if missing:
+            fresh = self._backbone_features(rgb[missing], None)
+            for i, f in zip(missing, fresh, strict=True):
+                self._feature_cache[keys[i]] = f.detach().to("cpu", torch.float16)
+        return torch.stack([self._feature_cache[k] for k in keys]).to(rgb.device).float()
+
+    def _backbone_features(self, rgb: Tensor, film: Tensor | None) -> Tensor:
+        """rgb (B, N, 3, H, W), film (B, E) or None -> (B, N, C, h, w), uncached."""
         B, N = rgb.shape[:2]
-        use_cache = self.frozen and self.cfg.cache_frozen_features and keys is not None
-        if use_cache and all(k in self._feature_cache for k in keys):
-            return torch.stack([self._feature_cache[k] for k in keys]).to(rgb.device).float()
         with bf16_autocast(rgb.device.type, self.cfg.bf16_backbone):
             if self.cfg.language_film:  # every camera of a sample gets its instruction's FiLM
                 feats = self.backbone(rgb.flatten(0, 1), film.repeat_interleave(N, dim=0))
             else:
                 feats = self.backbone(rgb.flatten(0, 1))
-        feats = feats.float().unflatten(0, (B, N))
-        if use_cache:
-            for k, f in zip(keys, feats, strict=True):
-                self._feature_cache[k] = f.detach().to("cpu", torch.float16)
-        return feats
+        return feats.float().unflatten(0, (B, N))
 
     def forward(
         self,
