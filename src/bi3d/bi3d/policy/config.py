@@ -43,8 +43,10 @@ class VisionConfig:
     # AVX512-BF16 CPUs: 1.6-2.5x); float32 elsewhere, where bf16 is emulated (precision.py).
     bf16_backbone: bool = True
     cache_frozen_features: bool = True  # mobilenet_v2 only: features cached per sample
-    # small_cnn only: FiLM every stage by the instruction (RT-1's FiLM-EfficientNet), so the
-    # pixels of the object the instruction names can stand out before any attention.
+    # FiLM the visual features by the instruction, so the pixels of the object it names can
+    # stand out before any attention: every small_cnn stage (RT-1's FiLM-EfficientNet), or,
+    # for a frozen backbone whose features are cached, the per-pixel projection of those
+    # features to tokens (FiLM between its two layers; the cache stays instruction-free).
     language_film: bool = False
 
     def __post_init__(self) -> None:
@@ -64,11 +66,6 @@ class VisionConfig:
             f"vision.backbone={self.backbone!r}: choose 'small_cnn' or 'mobilenet_v2'",
         )
         _check(self.backbone_channels >= 8, "vision.backbone_channels must be >= 8")
-        _check(
-            not self.language_film or self.backbone == "small_cnn",
-            "vision.language_film needs backbone 'small_cnn' (a frozen backbone's cached "
-            "features cannot depend on the instruction)",
-        )
         n_feat = len(self.cameras) * (self.image_size // 8) ** 2
         _check(
             1 <= self.context_tokens <= n_feat,

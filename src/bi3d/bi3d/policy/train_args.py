@@ -54,8 +54,9 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
     p.add_argument("--backbone", choices=["small_cnn", "mobilenet_v2"])
     p.add_argument("--language", choices=["minilm", "hash"])
     p.add_argument("--language-film", action="store_true", default=None,
-                   help="FiLM every small_cnn stage by the instruction's mean embedding "
-                        "(RT-1's FiLM-EfficientNet)")
+                   help="FiLM the visual features by the instruction's mean embedding: every "
+                        "small_cnn stage (RT-1's FiLM-EfficientNet), or a frozen backbone's "
+                        "per-pixel projection to tokens")
     p.add_argument("--checkpoint-every", type=int)
     p.add_argument("--keep-every", type=int,
                    help="also keep checkpoint_<iteration>.pt every N iterations (curves)")

@@ -92,6 +92,29 @@ class FrozenMobileNet(nn.Module):
         return torch.cat([s8, F.interpolate(s16, size=s8.shape[-2:], mode="bilinear")], 1)
 
 
+class FiLMProjection(nn.Module):
+    """Per-pixel features -> tokens, FiLM-modulated by a conditioning vector between two
+    linear layers: ``vision.language_film`` for a frozen backbone, whose cached features
+    cannot depend on the instruction. The activation after the modulation lets the
+    instruction select features (a colour), not only rescale them; the generator starts at
+    zero, so training starts from the unconditioned projection."""
+
+    def __init__(self, in_channels: int, width: int, film_dim: int) -> None:
+        super().__init__()
+        self.inp = nn.Sequential(nn.Linear(in_channels, width), nn.LayerNorm(width))
+        self.film = nn.Linear(film_dim, 2 * width)
+        nn.init.zeros_(self.film.weight)
+        nn.init.zeros_(self.film.bias)
+        self.out = nn.Sequential(nn.GELU(), nn.Linear(width, width), nn.LayerNorm(width))
+
+    def forward(self, feats: Tensor, film: Tensor) -> Tensor:
+        """feats (B, ..., C), film (B, film_dim) -> (B, ..., width)."""
+        x = self.inp(feats)
+        gamma, beta = self.film(film).chunk(2, dim=-1)
+        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+        return self.out(x * (1 + gamma.view(shape)) + beta.view(shape))
+
+
 def rescale_maps(
     maps: list[Tensor], modes: list[str], scale: float, generator: torch.Generator | None = None
 ) -> list[Tensor]:
@@ -125,13 +148,20 @@ class SceneEncoder(nn.Module):
         self.cfg = cfg
         if cfg.language_film and language_dim is None:
             raise ValueError("vision.language_film needs the language embedding width")
-        if cfg.backbone == "small_cnn":
-            film_dim = language_dim if cfg.language_film else None
-            self.backbone: nn.Module = SmallCNN(cfg.backbone_channels, film_dim)
-        else:
-            self.backbone = FrozenMobileNet()
         self.frozen = cfg.backbone == "mobilenet_v2"
-        self.proj = nn.Sequential(nn.Linear(self.backbone.out_channels, width), nn.LayerNorm(width))
+        # Where the instruction's FiLM goes: into the trained backbone's stages, or into the
+        # projection of a frozen backbone's (cached) features.
+        self.backbone_film = cfg.language_film and not self.frozen
+        self.projection_film = cfg.language_film and self.frozen
+        if self.frozen:
+            self.backbone: nn.Module = FrozenMobileNet()
+        else:
+            film_dim = language_dim if self.backbone_film else None
+            self.backbone = SmallCNN(cfg.backbone_channels, film_dim)
+        channels = self.backbone.out_channels
+        self.proj: nn.Module = (
+            FiLMProjection(channels, width, language_dim) if self.projection_film
+            else nn.Sequential(nn.Linear(channels, width), nn.LayerNorm(width)))
         self.camera_embed = nn.Embedding(len(cfg.cameras), width)
         self.register_buffer("scene_bounds", torch.tensor(cfg.scene_bounds), persistent=False)
         self._feature_cache: dict[str, Tensor] = {}  # frozen backbone: key -> (N, C, h, w)
@@ -164,7 +194,7 @@ class SceneEncoder(nn.Module):
         """rgb (B, N, 3, H, W), film (B, E) or None -> (B, N, C, h, w), uncached."""
         B, N = rgb.shape[:2]
         with bf16_autocast(rgb.device.type, self.cfg.bf16_backbone):
-            if self.cfg.language_film:  # every camera of a sample gets its instruction's FiLM
+            if self.backbone_film:  # every camera of a sample gets its instruction's FiLM
                 feats = self.backbone(rgb.flatten(0, 1), film.repeat_interleave(N, dim=0))
             else:
                 feats = self.backbone(rgb.flatten(0, 1))
@@ -215,7 +245,8 @@ class SceneEncoder(nn.Module):
             pts = torch.stack([t[1] for t in trip])
             ok = torch.stack([t[2][:, 0] > 0.5 for t in trip])
         h, w = feats.shape[-2:]
-        tokens = self.proj(feats.permute(0, 1, 3, 4, 2))  # (B, N, h, w, D)
+        pixels = feats.permute(0, 1, 3, 4, 2)  # (B, N, h, w, C)
+        tokens = self.proj(pixels, film) if self.projection_film else self.proj(pixels)
         tokens = tokens + self.camera_embed.weight[:N, None, None, :]
         tokens = tokens.reshape(B, N * h * w, -1)
         points = pts.permute(0, 1, 3, 4, 2).reshape(B, N * h * w, 3)
