@@ -47,6 +47,7 @@ class VisionConfig:
     # stand out before any attention: every small_cnn stage (RT-1's FiLM-EfficientNet), or,
     # for a frozen backbone whose features are cached, the per-pixel projection of those
     # features to tokens (FiLM between its two layers; the cache stays instruction-free).
+    # The CNN's grounds lift_ball's colour; the projection's did not (docs/results/ablation).
     language_film: bool = False
 
     def __post_init__(self) -> None:
