@@ -50,11 +50,17 @@ def test_stamps_are_clock_ticks_in_causal_order(episodes):
     flat = list(itertools.chain(*ticks))
     assert all(b >= a for a, b in itertools.pairwise(flat)), "/clock went back"
     published = set(flat)
+    # A node that reports its status before the sim bridge's first /clock tick stamps it 0
+    # (ROS sim time before any /clock); the status is latched, so the first bag may hold
+    # it. Whether that happens depends on which process comes up first.
+    before_first_tick = {recorded(topics.POLICY_STATUS), recorded(topics.PLAN_STATUS)}
     for messages in episodes:
         for m in messages:
             if m.topic in (TF_STATIC, recorded(ROBOT_DESCRIPTION), CLOCK):
                 continue
             for stamp in stamps_ns(m):
+                if stamp == 0 and m.topic in before_first_tick:
+                    continue
                 assert stamp in published, (m.topic, stamp)
         obs = _stamped(messages, topics.OBSERVATION)
         keyposes = _stamped(messages, topics.KEYPOSE)
