@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import fpsample
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -43,8 +45,52 @@ def farthest_point_sampling(points: Tensor, k: int, valid: Tensor | None = None)
     """Indices (B, k) of ``k`` farthest-point-sampled points of (B, P, 3).
 
     Deterministic: starts at the first valid point. Invalid points (``valid`` (B, P) False)
-    are only chosen once every valid point is taken.
+    are only chosen once every valid point is taken, in index order.
+
+    float32 on the CPU runs each sample's loop in fpsample's C++ (vanilla FPS, which
+    computes in float32), with the same picks as the tensor loop, ties included; there the
+    tensor loop's k steps of small ops made it the largest single cost of a
+    frozen-backbone training iteration (bench/bench_fps.py). Elsewhere (CUDA, float64)
+    the tensor loop runs the whole batch at once.
     """
+    if points.device.type == "cpu" and points.dtype == torch.float32:
+        return _fps_cpu(points, k, valid)
+    return _fps_tensor_loop(points, k, valid)
+
+
+def _fps_cpu(points: Tensor, k: int, valid: Tensor | None) -> Tensor:
+    """farthest_point_sampling with fpsample, one sample at a time: (B, P, 3) -> (B, k).
+
+    What the tensor loop does, step for step: of coincident points (a nearest-neighbour
+    zoom repeats points) the first is taken and the others only once every distinct valid
+    point is (their distance is then 0), in index order, then the invalid points. fpsample
+    alone would repeat indices there, so it runs on the distinct points only."""
+    B, P, _ = points.shape
+    if not 1 <= k <= P:
+        raise ValueError(f"farthest_point_sampling: k={k} must be in [1, {P}]")
+    pts = points.detach().numpy()
+    ok = np.ones((B, P), bool) if valid is None else valid.numpy().astype(bool)
+    out = np.empty((B, k), np.int64)
+    for b in range(B):
+        inside = np.flatnonzero(ok[b])
+        chosen = inside[:0]
+        if len(inside) > 0:
+            _, first = np.unique(pts[b, inside], axis=0, return_index=True)
+            distinct = inside[np.sort(first)]
+            # Reversed: fpsample takes the last of tied farthest points, the tensor loop
+            # (argmax) the first; in reverse order they agree. The start: the first point.
+            distinct = distinct[::-1]
+            picks = fpsample.fps_sampling(np.ascontiguousarray(pts[b, distinct]),
+                                          min(k, len(distinct)), start_idx=len(distinct) - 1)
+            chosen = distinct[picks.astype(np.int64)]
+        repeats = np.setdiff1d(inside, chosen)[: k - len(chosen)]  # setdiff1d sorts
+        rest = np.flatnonzero(~ok[b])[: k - len(chosen) - len(repeats)]
+        out[b] = np.concatenate([chosen, repeats, rest])
+    return torch.from_numpy(out)
+
+
+def _fps_tensor_loop(points: Tensor, k: int, valid: Tensor | None) -> Tensor:
+    """farthest_point_sampling as k steps of batched tensor ops: (B, P, 3) -> (B, k)."""
     B, P, _ = points.shape
     if valid is None:
         valid = torch.ones(B, P, dtype=torch.bool, device=points.device)
