@@ -96,9 +96,9 @@ class FiLMProjection(nn.Module):
     """Per-pixel features -> tokens, FiLM-modulated by a conditioning vector between two
     linear layers: ``vision.language_film`` for a frozen backbone, whose cached features
     cannot depend on the instruction. The activation after the modulation is there so the
-    instruction can gate features, not only rescale them (on lift_ball it did not learn to
-    read the colour: docs/results/ablation); the generator starts at zero, so training
-    starts from the unconditioned projection."""
+    instruction can gate features, not only rescale them (on lift_ball its heatmap learns
+    the named colour slowly and the first keypose does not follow it: docs/results/ablation);
+    the generator starts at zero, so training starts from the unconditioned projection."""
 
     def __init__(self, in_channels: int, width: int, film_dim: int) -> None:
         super().__init__()
