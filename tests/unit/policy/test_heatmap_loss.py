@@ -90,6 +90,26 @@ def test_the_anchor_is_each_arms_soft_argmax_over_the_valid_tokens():
     torch.testing.assert_close(anchor[0, 1], POINTS[0, :2].mean(0))  # padding excluded
 
 
+def test_an_anchor_radius_anchors_on_the_likelier_of_two_objects():
+    """A heatmap split 60/40 between two objects 0.3 m apart: the plain soft-argmax lands
+    between them, the radius-limited one on the likelier."""
+    from bi3d.policy.model import heatmap_anchor
+
+    # (1, P=3, A=2): arm 0 favours token 0, arm 1 token 1; token 2 is padding.
+    logits = torch.log(torch.tensor([[0.6, 0.4], [0.4, 0.6], [1e-6, 1e-6]]))[None]
+    plain = heatmap_anchor(logits, POINTS, VALID)
+    near = heatmap_anchor(logits, POINTS, VALID, radius=0.05)
+    assert 0.05 < float(plain[0, 0, 1]) < 0.25  # between the two, 0.3 m apart in y
+    torch.testing.assert_close(near[0, 0], POINTS[0, 0])
+    torch.testing.assert_close(near[0, 1], POINTS[0, 1])  # the second arm's likelier one
+    args = parse_args(["--synthetic", "1", "--out", "x", "--heatmap-loss", "1",
+                       "--heatmap-anchors", "--heatmap-anchor-radius", "0.05"])
+    assert config_from_args(args).denoiser.heatmap_anchor_radius == 0.05
+    cfg = _with_anchors()
+    with pytest.raises(ConfigError, match=r"heatmap_anchor_radius=-0\.1"):
+        dataclasses.replace(cfg.denoiser, heatmap_anchor_radius=-0.1)
+
+
 def _with_anchors():
     cfg = _with_heatmap()
     return dataclasses.replace(cfg, denoiser=dataclasses.replace(cfg.denoiser,

@@ -141,6 +141,10 @@ class DenoiserConfig:
     # the scene classification proposes (as it refines from the hands' own poses at later
     # keyposes) instead of regressing it from the attention pattern alone.
     heatmap_anchors: bool = False
+    # The anchor's soft-argmax only over the tokens within this distance (m) of the
+    # heatmap's peak: where the heatmap is split between two objects, the anchor sits on
+    # the likelier one instead of between them. 0: over every token.
+    heatmap_anchor_radius: float = 0.0
 
     def __post_init__(self) -> None:
         _check(
@@ -160,6 +164,9 @@ class DenoiserConfig:
         _check(0 <= self.proprio_history <= MAX_PROPRIO_HISTORY,
                f"denoiser.proprio_history must be in [0, {MAX_PROPRIO_HISTORY}]")
         _check(0.0 <= self.dropout < 1.0, "denoiser.dropout must be in [0, 1)")
+        _check(0.0 <= self.heatmap_anchor_radius <= 1.0,
+               f"denoiser.heatmap_anchor_radius={self.heatmap_anchor_radius}: use metres in "
+               f"[0, 1] (0: the soft-argmax over every token)")
         _check(
             0 < self.rope_min_wavelength < self.rope_max_wavelength,
             "denoiser.rope_min_wavelength must be > 0 and < rope_max_wavelength",

@@ -65,10 +65,19 @@ def keypose_heatmap_loss(logits: Tensor, points: Tensor, valid: Tensor, target_p
     return -(target * log_prob.masked_fill(off, 0.0)).sum(1).mean()
 
 
-def heatmap_anchor(logits: Tensor, points: Tensor, valid: Tensor) -> Tensor:
+def heatmap_anchor(logits: Tensor, points: Tensor, valid: Tensor, radius: float = 0.0) -> Tensor:
     """Each arm's soft-argmax point of its heatmap: logits (B, P, A), points (B, P, 3),
-    valid (B, P) bool -> (B, A, 3) world m (padding tokens take no weight)."""
-    weights = torch.softmax(logits.masked_fill(~valid.unsqueeze(-1), float("-inf")), dim=1)
+    valid (B, P) bool -> (B, A, 3) world m (padding tokens take no weight).
+
+    ``radius`` > 0 (m): over the tokens within it of the arm's peak token only, so a heatmap
+    split between two objects anchors on the likelier one, not between them."""
+    logits = logits.masked_fill(~valid.unsqueeze(-1), float("-inf"))
+    if radius > 0:
+        peak = logits.argmax(dim=1)  # (B, A)
+        peak_points = points.gather(1, peak.unsqueeze(-1).expand(-1, -1, 3))  # (B, A, 3)
+        far = torch.cdist(points, peak_points) > radius  # (B, P, A); the peak is never far
+        logits = logits.masked_fill(far, float("-inf"))
+    weights = torch.softmax(logits, dim=1)
     return torch.einsum("bpa,bpc->bac", weights, points)
 
 
@@ -218,7 +227,8 @@ class Bi3DDiffuserActor(nn.Module):
             extra.append(hist)
             extra_pos.append(hist_pos)
         if self.anchor_embed is not None:
-            anchor = heatmap_anchor(heat.detach(), points, valid)  # its own loss trains it
+            anchor = heatmap_anchor(heat.detach(), points, valid,  # its own loss trains it
+                                    self.cfg.denoiser.heatmap_anchor_radius)
             extra.append(self.anchor_embed(self.normalize_pos(anchor)) + self.hand_embed.weight)
             extra_pos.append(anchor)
         scene = torch.cat([tokens, *extra], dim=1)

@@ -91,6 +91,9 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
     p.add_argument("--heatmap-anchors", action="store_true", default=None,
                    help="each arm's heatmap point becomes a context token the denoiser "
                         "refines from (needs --heatmap-loss)")
+    p.add_argument("--heatmap-anchor-radius", type=float, metavar="M",
+                   help="soft-argmax each anchor only over the tokens within M metres of its "
+                        "heatmap's peak (on the likelier of two objects, not between them)")
     p.add_argument("--sampler-steps", type=int,
                    help="DDIM / flow denoising steps at inference (3DFA: 5 flow steps)")
     p.add_argument("--cameras", nargs="+", choices=CAMERA_NAMES,
@@ -122,7 +125,7 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
 BI3D_ONLY = ("objective", "prediction", "backbone", "scene_bounds", "context_tokens",
              "sampler_steps", "proprio_history", "scene_tokens_in_loop", "language_film",
              "scene_position_embedding", "heatmap_loss", "heatmap_sigma",
-             "heatmap_anchors")
+             "heatmap_anchors", "heatmap_anchor_radius")
 PERACT_ONLY = ("voxel_bounds",)
 
 
@@ -211,4 +214,6 @@ def config_from_args(args: argparse.Namespace) -> PolicyConfig | PerActConfig:
         cfg_dict["denoiser"]["scene_position_embedding"] = True
     if args.heatmap_anchors:
         cfg_dict["denoiser"]["heatmap_anchors"] = True
+    if args.heatmap_anchor_radius is not None:
+        cfg_dict["denoiser"]["heatmap_anchor_radius"] = args.heatmap_anchor_radius
     return PolicyConfig.from_dict(cfg_dict)
