@@ -155,3 +155,48 @@ def test_loading_a_heatmap_checkpoint_into_a_plain_model_names_the_difference(
                     iterations=1)
     with pytest.raises(CheckpointError, match="heatmap_head"):
         Bi3DPolicy(tiny_config()).load_weights(tmp_path / "h.pt")
+
+
+def test_teacher_forced_anchors_replace_the_heatmaps_in_their_rows_only(tiny_samples):
+    torch.manual_seed(0)
+    policy = Bi3DPolicy(_with_anchors())
+    policy.fit_stats(tiny_samples)
+    ds = policy.make_dataset(tiny_samples)
+    batch = policy.collate([ds[i] for i in range(len(ds))])
+    model = policy.model.eval()
+    B = batch["target_pos"].shape[0]
+    assert B >= 2
+    rows = torch.zeros(B, dtype=torch.bool)
+    rows[0] = True
+    with torch.no_grad():
+        ctx = model.encode(batch)
+        forced = model.encode(batch, (batch["target_pos"] + 0.1, rows))
+    points = ctx.scene_points.shape[1]
+    keys, forced_keys = ctx.layer_kv[0][0][0], forced.layer_kv[0][0][0]  # (B, heads, S, d)
+    assert torch.equal(keys[:, :, :points + 2], forced_keys[:, :, :points + 2])
+    assert not torch.allclose(keys[0, :, points + 2:], forced_keys[0, :, points + 2:])
+    assert torch.equal(keys[1:], forced_keys[1:])  # rows not forced keep the heatmap's
+
+
+def test_teacher_forcing_is_configured_validated_and_trains(tiny_samples):
+    args = parse_args(["--synthetic", "1", "--out", "x", "--heatmap-loss", "1",
+                       "--heatmap-anchors", "--anchor-teacher-forcing", "0.5",
+                       "--anchor-teacher-noise", "0.02"])
+    training = config_from_args(args).training
+    assert (training.anchor_teacher_forcing, training.anchor_teacher_noise) == (0.5, 0.02)
+    with pytest.raises(ConfigError, match=r"anchor_teacher_forcing=1\.5"):
+        dataclasses.replace(training, anchor_teacher_forcing=1.5)
+    cfg = _with_heatmap()
+    with pytest.raises(ConfigError, match=r"set denoiser\.heatmap_anchors too"):
+        dataclasses.replace(cfg, training=dataclasses.replace(cfg.training,
+                                                              anchor_teacher_forcing=0.5))
+    cfg = _with_anchors()
+    forced = dataclasses.replace(cfg, training=dataclasses.replace(
+        cfg.training, anchor_teacher_forcing=1.0))
+    torch.manual_seed(0)
+    policy = Bi3DPolicy(forced)
+    policy.fit_stats(tiny_samples)
+    ds = policy.make_dataset(tiny_samples)
+    losses = policy.model(policy.collate([ds[i] for i in range(len(ds))]))
+    losses["loss"].backward()
+    assert policy.model.anchor_embed[0].weight.grad.abs().sum() > 0

@@ -247,6 +247,13 @@ class TrainingConfig:
     # alone does not teach at a CPU budget.
     heatmap_loss_weight: float = 0.0
     heatmap_sigma: float = 0.05
+    # Anchor teacher forcing (needs denoiser.heatmap_anchors): for this fraction of each
+    # batch the anchor token is the target keypose's position plus Gaussian noise of
+    # anchor_teacher_noise m per axis instead of the heatmap's point, so the denoiser
+    # learns that an anchor says where to go (early in training the heatmap's anchor says
+    # nothing, and a denoiser that learns to ignore it keeps ignoring it). 0: off.
+    anchor_teacher_forcing: float = 0.0
+    anchor_teacher_noise: float = 0.03
     augment_scale: tuple[float, float] = (0.75, 1.25)  # image + point-cloud rescale range
     augment_prob: float = 0.5
     grad_clip: float = 1.0
@@ -300,6 +307,11 @@ class TrainingConfig:
                f"training.sampling={self.sampling!r}: choose 'uniform' or 'task_balanced'")
         _check(self.heatmap_loss_weight >= 0,
                f"training.heatmap_loss_weight={self.heatmap_loss_weight}: give >= 0 (0: off)")
+        _check(0.0 <= self.anchor_teacher_forcing <= 1.0,
+               f"training.anchor_teacher_forcing={self.anchor_teacher_forcing}: give the "
+               f"fraction of a batch in [0, 1] (0: off)")
+        _check(self.anchor_teacher_noise >= 0,
+               f"training.anchor_teacher_noise={self.anchor_teacher_noise}: give >= 0 m")
         _check(self.heatmap_sigma > 0,
                f"training.heatmap_sigma={self.heatmap_sigma}: give a width > 0 m")
         _check(self.batch_size >= 1, "training.batch_size must be >= 1")
@@ -342,6 +354,9 @@ class PolicyConfig:
         _check(not self.denoiser.heatmap_anchors or self.training.heatmap_loss_weight > 0,
                "denoiser.heatmap_anchors needs the heatmap it reads: set "
                "training.heatmap_loss_weight > 0")
+        _check(self.training.anchor_teacher_forcing == 0 or self.denoiser.heatmap_anchors,
+               "training.anchor_teacher_forcing replaces the heatmap's anchor: set "
+               "denoiser.heatmap_anchors too")
         _check(
             self.denoiser.scene_tokens_in_loop <= self.vision.context_tokens,
             f"denoiser.scene_tokens_in_loop={self.denoiser.scene_tokens_in_loop} exceeds "

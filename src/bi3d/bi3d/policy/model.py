@@ -195,7 +195,11 @@ class Bi3DDiffuserActor(nn.Module):
         return (pos + 1) / 2 * (hi - lo) + lo
 
     # ---- context (once per observation) ---------------------------------------------
-    def encode(self, batch: dict) -> Context:
+    def encode(self, batch: dict,
+               forced_anchor: tuple[Tensor, Tensor] | None = None) -> Context:
+        """The observation's context. ``forced_anchor`` (training's anchor teacher forcing
+        only): anchors (B, A, 3) world m and rows (B,) bool; those rows take these anchors
+        instead of their heatmap's."""
         self._require_stats()
         tokens, points, valid = self.encoder(
             batch["rgb"],
@@ -229,6 +233,9 @@ class Bi3DDiffuserActor(nn.Module):
         if self.anchor_embed is not None:
             anchor = heatmap_anchor(heat.detach(), points, valid,  # its own loss trains it
                                     self.cfg.denoiser.heatmap_anchor_radius)
+            if forced_anchor is not None:
+                forced, rows = forced_anchor
+                anchor = torch.where(rows[:, None, None], forced, anchor)
             extra.append(self.anchor_embed(self.normalize_pos(anchor)) + self.hand_embed.weight)
             extra_pos.append(anchor)
         scene = torch.cat([tokens, *extra], dim=1)
@@ -299,9 +306,16 @@ class Bi3DDiffuserActor(nn.Module):
     # ---- training -------------------------------------------------------------------
     def forward(self, batch: dict) -> dict[str, Tensor]:
         """Training losses: 30·L1(pos) + 10·L1(rot) + BCE(open) + BCE(ignore collision), plus
-        the keypose heatmap's cross-entropy where training.heatmap_loss_weight > 0."""
+        the keypose heatmap's cross-entropy where training.heatmap_loss_weight > 0 (and
+        training.anchor_teacher_forcing's share of the batch anchored on its noised
+        target)."""
         tc = self.cfg.training
-        ctx = self.encode(batch)
+        forced_anchor = None
+        if tc.anchor_teacher_forcing > 0:
+            target = batch["target_pos"]
+            rows = torch.rand(target.shape[0], device=target.device) < tc.anchor_teacher_forcing
+            forced_anchor = (target + tc.anchor_teacher_noise * torch.randn_like(target), rows)
+        ctx = self.encode(batch, forced_anchor)
         pos0 = self.normalize_pos(batch["target_pos"])
         rot0 = batch["target_rot"]
         pos_t, rot_t, t, tgt_pos, tgt_rot = self.diffusion.training_inputs(pos0, rot0)

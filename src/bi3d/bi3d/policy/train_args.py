@@ -94,6 +94,11 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
     p.add_argument("--heatmap-anchor-radius", type=float, metavar="M",
                    help="soft-argmax each anchor only over the tokens within M metres of its "
                         "heatmap's peak (on the likelier of two objects, not between them)")
+    p.add_argument("--anchor-teacher-forcing", type=float, metavar="FRACTION",
+                   help="that fraction of each batch anchored on its noised target keypose "
+                        "instead of the heatmap's point (needs --heatmap-anchors)")
+    p.add_argument("--anchor-teacher-noise", type=float, metavar="M",
+                   help="Gaussian noise (m per axis) on a teacher-forced anchor (default 0.03)")
     p.add_argument("--sampler-steps", type=int,
                    help="DDIM / flow denoising steps at inference (3DFA: 5 flow steps)")
     p.add_argument("--cameras", nargs="+", choices=CAMERA_NAMES,
@@ -125,7 +130,8 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
 BI3D_ONLY = ("objective", "prediction", "backbone", "scene_bounds", "context_tokens",
              "sampler_steps", "proprio_history", "scene_tokens_in_loop", "language_film",
              "scene_position_embedding", "heatmap_loss", "heatmap_sigma",
-             "heatmap_anchors", "heatmap_anchor_radius")
+             "heatmap_anchors", "heatmap_anchor_radius", "anchor_teacher_forcing",
+             "anchor_teacher_noise")
 PERACT_ONLY = ("voxel_bounds",)
 
 
@@ -214,6 +220,9 @@ def config_from_args(args: argparse.Namespace) -> PolicyConfig | PerActConfig:
         cfg_dict["denoiser"]["scene_position_embedding"] = True
     if args.heatmap_anchors:
         cfg_dict["denoiser"]["heatmap_anchors"] = True
+    for name in ("anchor_teacher_forcing", "anchor_teacher_noise"):
+        if getattr(args, name) is not None:
+            tr[name] = getattr(args, name)
     if args.heatmap_anchor_radius is not None:
         cfg_dict["denoiser"]["heatmap_anchor_radius"] = args.heatmap_anchor_radius
     return PolicyConfig.from_dict(cfg_dict)
