@@ -200,3 +200,33 @@ def test_teacher_forcing_is_configured_validated_and_trains(tiny_samples):
     losses = policy.model(policy.collate([ds[i] for i in range(len(ds))]))
     losses["loss"].backward()
     assert policy.model.anchor_embed[0].weight.grad.abs().sum() > 0
+
+
+def test_an_anchor_residual_keypose_is_its_anchor_plus_the_heads_offset(tiny_samples):
+    cfg = _with_anchors()
+    residual = dataclasses.replace(
+        cfg, denoiser=dataclasses.replace(cfg.denoiser, anchor_residual=True),
+        diffusion=dataclasses.replace(cfg.diffusion, prediction="sample"))
+    torch.manual_seed(0)
+    policy = Bi3DPolicy(residual)
+    policy.fit_stats(tiny_samples)
+    ds = policy.make_dataset(tiny_samples)
+    batch = policy.collate([ds[i] for i in range(len(ds))])
+    model = policy.model.eval()
+    with torch.no_grad():
+        model.pos_head.weight.zero_()
+        model.pos_head.bias.zero_()
+        ctx = model.encode(batch)
+        B = batch["target_pos"].shape[0]
+        pos, *_ = model.denoise(ctx, torch.randn(B, 2, 3), torch.randn(B, 2, 6),
+                                torch.zeros(B))
+        torch.testing.assert_close(model.denormalize_pos(pos), ctx.anchor_pos)
+        sampled = model.sample(batch, candidates=2)["pos"]  # clipped to the workspace
+    assert sampled.shape == (B, 2, 3)
+    losses = policy.model.train()(batch)
+    assert torch.isfinite(losses["loss"])
+    args = parse_args(["--synthetic", "1", "--out", "x", "--heatmap-loss", "1",
+                       "--heatmap-anchors", "--anchor-residual", "--prediction", "sample"])
+    assert config_from_args(args).denoiser.anchor_residual
+    with pytest.raises(ConfigError, match="anchor_residual offsets"):
+        dataclasses.replace(residual, diffusion=cfg.diffusion)  # epsilon prediction

@@ -145,6 +145,11 @@ class DenoiserConfig:
     # heatmap's peak: where the heatmap is split between two objects, the anchor sits on
     # the likelier one instead of between them. 0: over every token.
     heatmap_anchor_radius: float = 0.0
+    # The position head answers the clean keypose as an offset from its arm's anchor (as
+    # Act3D refines from its classified point), so where the heatmap points is where the
+    # keypose goes unless the denoiser learns otherwise. Needs heatmap_anchors and
+    # diffusion.prediction "sample" (an offset of noise or of a velocity means nothing).
+    anchor_residual: bool = False
 
     def __post_init__(self) -> None:
         _check(
@@ -354,6 +359,10 @@ class PolicyConfig:
         _check(not self.denoiser.heatmap_anchors or self.training.heatmap_loss_weight > 0,
                "denoiser.heatmap_anchors needs the heatmap it reads: set "
                "training.heatmap_loss_weight > 0")
+        _check(not self.denoiser.anchor_residual
+               or (self.denoiser.heatmap_anchors and self.diffusion.prediction == "sample"),
+               "denoiser.anchor_residual offsets the clean keypose from the heatmap's "
+               "anchor: set denoiser.heatmap_anchors and diffusion.prediction='sample'")
         _check(self.training.anchor_teacher_forcing == 0 or self.denoiser.heatmap_anchors,
                "training.anchor_teacher_forcing replaces the heatmap's anchor: set "
                "denoiser.heatmap_anchors too")

@@ -97,6 +97,7 @@ class Context:
     heatmap_logits: Tensor | None = None  # (B, P, A), each arm's score of each token
     scene_points: Tensor | None = None  # (B, P, 3) world m
     scene_valid: Tensor | None = None  # (B, P) bool
+    anchor_pos: Tensor | None = None  # (B, A, 3) world m (denoiser.heatmap_anchors only)
 
     def repeat_each(self, times: int) -> Context:
         """Each observation's context ``times`` times in a row (B -> B·times), for drawing
@@ -108,7 +109,7 @@ class Context:
             [((rep(sk), rep(sv)), (rep(lk), rep(lv))) for (sk, sv), (lk, lv) in self.layer_kv],
             rep(self.scene_mask), rep(self.lang_mask), rep(self.cond), rep(self.loop_tokens),
             rep(self.loop_pos), rep(self.loop_mask), rep(self.heatmap_logits),
-            rep(self.scene_points), rep(self.scene_valid))
+            rep(self.scene_points), rep(self.scene_valid), rep(self.anchor_pos))
 
 
 def medoid_index(pos: Tensor) -> Tensor:
@@ -247,6 +248,8 @@ class Bi3DDiffuserActor(nn.Module):
         ctx = Context(layer_kv, scene_mask, lang_mask, self.proprio_cond(prop.flatten(1)))
         if heat is not None:
             ctx.heatmap_logits, ctx.scene_points, ctx.scene_valid = heat, points, valid
+        if self.anchor_embed is not None:
+            ctx.anchor_pos = anchor
         n_loop = self.cfg.denoiser.scene_tokens_in_loop
         if n_loop:  # farthest-point order: the first N are spread over the scene
             ctx.loop_tokens = tokens[:, :n_loop] + self.loop_embed
@@ -296,8 +299,11 @@ class Bi3DDiffuserActor(nn.Module):
             x = layer(x, rotary, cond, scene_kv, lang_kv, ctx.lang_mask, ctx.scene_mask,
                       self_mask)
         x = self.out_norm(x[:, : self.num_arms])
+        pos = self.pos_head(x)
+        if self.cfg.denoiser.anchor_residual:  # the clean position as an offset from it
+            pos = pos + self.normalize_pos(ctx.anchor_pos)
         return (
-            self.pos_head(x),
+            pos,
             self.rot_head(x),
             self.open_head(x)[..., 0],
             self.ignore_head(x)[..., 0],

@@ -94,6 +94,9 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
     p.add_argument("--heatmap-anchor-radius", type=float, metavar="M",
                    help="soft-argmax each anchor only over the tokens within M metres of its "
                         "heatmap's peak (on the likelier of two objects, not between them)")
+    p.add_argument("--anchor-residual", action="store_true", default=None,
+                   help="the clean keypose position as an offset from its arm's heatmap "
+                        "anchor (needs --heatmap-anchors and --prediction sample)")
     p.add_argument("--anchor-teacher-forcing", type=float, metavar="FRACTION",
                    help="that fraction of each batch anchored on its noised target keypose "
                         "instead of the heatmap's point (needs --heatmap-anchors)")
@@ -130,8 +133,8 @@ def parse_args(argv: list[str] | None, description: str | None = None) -> argpar
 BI3D_ONLY = ("objective", "prediction", "backbone", "scene_bounds", "context_tokens",
              "sampler_steps", "proprio_history", "scene_tokens_in_loop", "language_film",
              "scene_position_embedding", "heatmap_loss", "heatmap_sigma",
-             "heatmap_anchors", "heatmap_anchor_radius", "anchor_teacher_forcing",
-             "anchor_teacher_noise")
+             "heatmap_anchors", "heatmap_anchor_radius", "anchor_residual",
+             "anchor_teacher_forcing", "anchor_teacher_noise")
 PERACT_ONLY = ("voxel_bounds",)
 
 
@@ -220,6 +223,8 @@ def config_from_args(args: argparse.Namespace) -> PolicyConfig | PerActConfig:
         cfg_dict["denoiser"]["scene_position_embedding"] = True
     if args.heatmap_anchors:
         cfg_dict["denoiser"]["heatmap_anchors"] = True
+    if args.anchor_residual:
+        cfg_dict["denoiser"]["anchor_residual"] = True
     for name in ("anchor_teacher_forcing", "anchor_teacher_noise"):
         if getattr(args, name) is not None:
             tr[name] = getattr(args, name)
