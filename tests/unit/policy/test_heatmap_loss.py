@@ -25,6 +25,16 @@ def _logits(scores: list[list[float]]) -> torch.Tensor:
     return torch.tensor(scores, dtype=torch.float32).T[None]
 
 
+def _policy_and_batch(cfg, samples) -> tuple[Bi3DPolicy, dict]:
+    """A fresh policy of ``cfg`` (seeded) with its stats fitted on ``samples``, and the batch
+    of all of them."""
+    torch.manual_seed(0)
+    policy = Bi3DPolicy(cfg)
+    policy.fit_stats(samples)
+    ds = policy.make_dataset(samples)
+    return policy, policy.collate([ds[i] for i in range(len(ds))])
+
+
 def test_the_loss_is_least_when_each_arm_scores_its_nearest_valid_token_highest():
     near = keypose_heatmap_loss(_logits([[9, 0, 0], [9, 0, 0]]), POINTS, VALID, TARGET, 0.05)
     far = keypose_heatmap_loss(_logits([[0, 9, 0], [0, 9, 0]]), POINTS, VALID, TARGET, 0.05)
@@ -44,11 +54,8 @@ def _with_heatmap(weight: float = 1.0):
 
 
 def test_training_adds_the_heatmap_loss_and_its_gradient_reaches_the_context(tiny_samples):
-    torch.manual_seed(0)
-    policy = Bi3DPolicy(_with_heatmap())
-    policy.fit_stats(tiny_samples)
-    ds = policy.make_dataset(tiny_samples)
-    losses = policy.model(policy.collate([ds[i] for i in range(len(ds))]))
+    policy, batch = _policy_and_batch(_with_heatmap(), tiny_samples)
+    losses = policy.model(batch)
     assert float(losses["heatmap"].detach()) > 0
     losses["heatmap"].backward()
     head = policy.model.heatmap_head.weight.grad
@@ -117,11 +124,7 @@ def _with_anchors():
 
 
 def test_anchor_tokens_join_the_context_where_the_heatmap_points(tiny_samples, tmp_path):
-    torch.manual_seed(0)
-    policy = Bi3DPolicy(_with_anchors())
-    policy.fit_stats(tiny_samples)
-    ds = policy.make_dataset(tiny_samples)
-    batch = policy.collate([ds[i] for i in range(len(ds))])
+    policy, batch = _policy_and_batch(_with_anchors(), tiny_samples)
     model = policy.model.eval()
     with torch.no_grad():
         ctx = model.encode(batch)
@@ -158,11 +161,7 @@ def test_loading_a_heatmap_checkpoint_into_a_plain_model_names_the_difference(
 
 
 def test_teacher_forced_anchors_replace_the_heatmaps_in_their_rows_only(tiny_samples):
-    torch.manual_seed(0)
-    policy = Bi3DPolicy(_with_anchors())
-    policy.fit_stats(tiny_samples)
-    ds = policy.make_dataset(tiny_samples)
-    batch = policy.collate([ds[i] for i in range(len(ds))])
+    policy, batch = _policy_and_batch(_with_anchors(), tiny_samples)
     model = policy.model.eval()
     B = batch["target_pos"].shape[0]
     assert B >= 2
@@ -193,11 +192,8 @@ def test_teacher_forcing_is_configured_validated_and_trains(tiny_samples):
     cfg = _with_anchors()
     forced = dataclasses.replace(cfg, training=dataclasses.replace(
         cfg.training, anchor_teacher_forcing=1.0))
-    torch.manual_seed(0)
-    policy = Bi3DPolicy(forced)
-    policy.fit_stats(tiny_samples)
-    ds = policy.make_dataset(tiny_samples)
-    losses = policy.model(policy.collate([ds[i] for i in range(len(ds))]))
+    policy, batch = _policy_and_batch(forced, tiny_samples)
+    losses = policy.model(batch)
     losses["loss"].backward()
     assert policy.model.anchor_embed[0].weight.grad.abs().sum() > 0
 
@@ -207,11 +203,7 @@ def test_an_anchor_residual_keypose_is_its_anchor_plus_the_heads_offset(tiny_sam
     residual = dataclasses.replace(
         cfg, denoiser=dataclasses.replace(cfg.denoiser, anchor_residual=True),
         diffusion=dataclasses.replace(cfg.diffusion, prediction="sample"))
-    torch.manual_seed(0)
-    policy = Bi3DPolicy(residual)
-    policy.fit_stats(tiny_samples)
-    ds = policy.make_dataset(tiny_samples)
-    batch = policy.collate([ds[i] for i in range(len(ds))])
+    policy, batch = _policy_and_batch(residual, tiny_samples)
     model = policy.model.eval()
     with torch.no_grad():
         model.pos_head.weight.zero_()
