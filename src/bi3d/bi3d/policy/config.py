@@ -256,7 +256,9 @@ class TrainingConfig:
     # batch the anchor token is the target keypose's position plus Gaussian noise of
     # anchor_teacher_noise m per axis instead of the heatmap's point, so the denoiser
     # learns that an anchor says where to go (early in training the heatmap's anchor says
-    # nothing, and a denoiser that learns to ignore it keeps ignoring it). 0: off.
+    # nothing, and a denoiser that learns to ignore it keeps ignoring it). 0: off. On the
+    # lift_ball proxy it helps with the anchor radius alone, and adds nothing measured to
+    # denoiser.anchor_residual (docs/results/ablation).
     anchor_teacher_forcing: float = 0.0
     anchor_teacher_noise: float = 0.03
     augment_scale: tuple[float, float] = (0.75, 1.25)  # image + point-cloud rescale range
