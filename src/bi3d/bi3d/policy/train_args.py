@@ -223,11 +223,11 @@ def config_from_args(args: argparse.Namespace) -> PolicyConfig | PerActConfig:
         cfg_dict["denoiser"]["scene_position_embedding"] = True
     if args.heatmap_anchors:
         cfg_dict["denoiser"]["heatmap_anchors"] = True
+    if args.heatmap_anchor_radius is not None:
+        cfg_dict["denoiser"]["heatmap_anchor_radius"] = args.heatmap_anchor_radius
     if args.anchor_residual:
         cfg_dict["denoiser"]["anchor_residual"] = True
     for name in ("anchor_teacher_forcing", "anchor_teacher_noise"):
         if getattr(args, name) is not None:
             tr[name] = getattr(args, name)
-    if args.heatmap_anchor_radius is not None:
-        cfg_dict["denoiser"]["heatmap_anchor_radius"] = args.heatmap_anchor_radius
     return PolicyConfig.from_dict(cfg_dict)

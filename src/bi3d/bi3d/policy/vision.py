@@ -97,9 +97,9 @@ class FiLMProjection(nn.Module):
     linear layers: ``vision.language_film`` for a frozen backbone, whose cached features
     cannot depend on the instruction. The activation after the modulation is there so the
     instruction can gate features, not only rescale them (on lift_ball its heatmap learns
-    the named colour slowly, and the first keypose follows it only with the anchor radius
-    and anchor teacher forcing: docs/results/ablation); the generator starts at zero, so
-    training starts from the unconditioned projection."""
+    the named colour slowly, and the first keypose follows it once the anchor radius and
+    the anchor offset, denoiser.anchor_residual, are on: docs/results/ablation); the
+    generator starts at zero, so training starts from the unconditioned projection."""
 
     def __init__(self, in_channels: int, width: int, film_dim: int) -> None:
         super().__init__()
