@@ -7,7 +7,7 @@ import torch
 from bi3d.policy.config import ConfigError, DiffusionConfig
 from bi3d.policy.interface import CheckpointError
 from bi3d.policy.loading import load_policy
-from bi3d.policy.model import medoid_index
+from bi3d.policy.model import Context, medoid_index
 from bi3d.policy.policy import Bi3DPolicy
 
 from .conftest import tiny_config, tiny_peract
@@ -21,6 +21,34 @@ def test_medoid_is_a_sample_of_the_larger_cluster_never_the_mean_of_two():
     # Both arms count: an outlier of the right arm moves the answer off candidate 4.
     pos[0, 4, 1, 2] = 1.0
     assert medoid_index(pos).tolist() == [3]
+
+
+def test_context_repeat_each_repeats_every_field_each_observation_in_a_row():
+    B, times = 2, 3
+    per_obs = torch.arange(B, dtype=torch.float32)
+
+    def tensor(*shape):  # observation b holds the value b everywhere
+        return per_obs.view(B, *([1] * len(shape))).expand(B, *shape).clone()
+
+    kv = ((tensor(4, 8), tensor(4, 8)), (tensor(5, 8), tensor(5, 8)))
+    ctx = Context(layer_kv=[kv, kv], scene_mask=tensor(4).bool(), lang_mask=tensor(5).bool(),
+                  cond=tensor(8), loop_tokens=tensor(6, 8), loop_pos=tensor(6, 3),
+                  loop_mask=tensor(6).bool(), heatmap_logits=None,
+                  scene_points=tensor(4, 3), scene_valid=tensor(4).bool(),
+                  anchor_pos=tensor(2, 3))
+    out = ctx.repeat_each(times)
+    expected = per_obs.repeat_interleave(times)  # 0 0 0 1 1 1
+    assert out.heatmap_logits is None
+    for name in ("cond", "loop_tokens", "loop_pos", "scene_points", "anchor_pos"):
+        value = getattr(out, name)
+        assert value.shape[0] == B * times, name
+        torch.testing.assert_close(value.flatten(1)[:, 0], expected)
+    for name in ("scene_mask", "lang_mask", "loop_mask", "scene_valid"):
+        assert getattr(out, name).flatten(1)[:, 0].tolist() == [False] * 3 + [True] * 3
+    assert len(out.layer_kv) == 2
+    for (sk, sv), (lk, lv) in out.layer_kv:
+        for t in (sk, sv, lk, lv):
+            torch.testing.assert_close(t[:, 0, 0], expected)
 
 
 def test_candidates_answer_the_medoid_of_the_same_draws(tiny_samples):

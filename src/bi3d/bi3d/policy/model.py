@@ -13,6 +13,7 @@ Batch dict (A = model arms, N = cameras):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -105,11 +106,12 @@ class Context:
         def rep(t: Tensor | None) -> Tensor | None:
             return None if t is None else t.repeat_interleave(times, dim=0)
 
-        return Context(
-            [((rep(sk), rep(sv)), (rep(lk), rep(lv))) for (sk, sv), (lk, lv) in self.layer_kv],
-            rep(self.scene_mask), rep(self.lang_mask), rep(self.cond), rep(self.loop_tokens),
-            rep(self.loop_pos), rep(self.loop_mask), rep(self.heatmap_logits),
-            rep(self.scene_points), rep(self.scene_valid), rep(self.anchor_pos))
+        # Every tensor field by name, so a field added later is repeated too.
+        tensors = {f.name: rep(getattr(self, f.name)) for f in dataclasses.fields(self)
+                   if f.name != "layer_kv"}
+        layer_kv = [((rep(sk), rep(sv)), (rep(lk), rep(lv)))
+                    for (sk, sv), (lk, lv) in self.layer_kv]
+        return Context(layer_kv=layer_kv, **tensors)
 
 
 def medoid_index(pos: Tensor) -> Tensor:
