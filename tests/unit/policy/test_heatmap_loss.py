@@ -115,6 +115,8 @@ def test_an_anchor_radius_anchors_on_the_likelier_of_two_objects():
     cfg = _with_anchors()
     with pytest.raises(ConfigError, match=r"heatmap_anchor_radius=-0\.1"):
         dataclasses.replace(cfg.denoiser, heatmap_anchor_radius=-0.1)
+    with pytest.raises(ConfigError, match=r"anchor: set denoiser\.heatmap_anchors"):
+        dataclasses.replace(cfg.denoiser, heatmap_anchors=False, heatmap_anchor_radius=0.05)
 
 
 def _with_anchors():
@@ -193,9 +195,22 @@ def test_teacher_forcing_is_configured_validated_and_trains(tiny_samples):
     forced = dataclasses.replace(cfg, training=dataclasses.replace(
         cfg.training, anchor_teacher_forcing=1.0))
     policy, batch = _policy_and_batch(forced, tiny_samples)
-    losses = policy.model(batch)
+    losses = policy.model.train()(batch)
     losses["loss"].backward()
     assert policy.model.anchor_embed[0].weight.grad.abs().sum() > 0
+    # In eval mode (a validation loss) the anchors are the heatmap's, whatever the setting.
+    model, encode, forced_args = policy.model, policy.model.encode, []
+
+    def recording_encode(batch, forced_anchor=None):
+        forced_args.append(forced_anchor)
+        return encode(batch, forced_anchor)
+
+    model.encode = recording_encode
+    with torch.no_grad():
+        model.train()(batch)
+        model.eval()(batch)
+    assert forced_args[0] is not None and bool(forced_args[0][1].all())  # F = 1: every row
+    assert forced_args[1] is None
 
 
 def test_an_anchor_residual_keypose_is_its_anchor_plus_the_heads_offset(tiny_samples):

@@ -172,6 +172,9 @@ class DenoiserConfig:
         _check(0.0 <= self.heatmap_anchor_radius <= 1.0,
                f"denoiser.heatmap_anchor_radius={self.heatmap_anchor_radius}: use metres in "
                f"[0, 1] (0: the soft-argmax over every token)")
+        _check(self.heatmap_anchor_radius == 0 or self.heatmap_anchors,
+               "denoiser.heatmap_anchor_radius restricts the heatmap's anchor: set "
+               "denoiser.heatmap_anchors")
         _check(
             0 < self.rope_min_wavelength < self.rope_max_wavelength,
             "denoiser.rope_min_wavelength must be > 0 and < rope_max_wavelength",

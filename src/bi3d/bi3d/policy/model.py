@@ -319,7 +319,7 @@ class Bi3DDiffuserActor(nn.Module):
         target)."""
         tc = self.cfg.training
         forced_anchor = None
-        if tc.anchor_teacher_forcing > 0:
+        if self.training and tc.anchor_teacher_forcing > 0:  # never in a validation loss
             target = batch["target_pos"]
             rows = torch.rand(target.shape[0], device=target.device) < tc.anchor_teacher_forcing
             forced_anchor = (target + tc.anchor_teacher_noise * torch.randn_like(target), rows)
