@@ -42,6 +42,7 @@ import re
 import shlex
 import subprocess
 import sys
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -248,10 +249,14 @@ def save_bars(rows: list[tuple[AblationRow, dict, dict]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.2))
-    names = [r.name for r, _, _ in rows][::-1]
+    # Row names are sentences: wrapped, so the figure widens for none of them.
+    names = [textwrap.fill(r.name, 44) for r, _, _ in rows][::-1]
     rates = [100 * s["average_success_rate"] for _, s, _ in rows][::-1]
-    ax.barh(names, rates, color=["#888"] * (len(rows) - 1) + ["#2a6"])
+    height = sum(0.2 * (name.count("\n") + 1) + 0.25 for name in names) + 1.0
+    fig, ax = plt.subplots(figsize=(9, height))
+    bars = ax.barh(names, rates, color=["#888"] * (len(rows) - 1) + ["#2a6"])
+    ax.bar_label(bars, labels=[f"{rate:.1f}%" for rate in rates], padding=3, fontsize=8)
+    ax.tick_params(axis="y", labelsize=8)
     ax.set_xlabel("average closed-loop success (%)")
     ax.set_xlim(0, 100)
     fig.tight_layout()
