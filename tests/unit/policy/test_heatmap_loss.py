@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 
@@ -237,3 +238,22 @@ def test_an_anchor_residual_keypose_is_its_anchor_plus_the_heads_offset(tiny_sam
     assert config_from_args(args).denoiser.anchor_residual
     with pytest.raises(ConfigError, match="anchor_residual offsets"):
         dataclasses.replace(residual, diffusion=cfg.diffusion)  # epsilon prediction
+
+
+def test_an_anchored_policy_refuses_an_observation_with_no_scene_point(tiny_samples):
+    """With no valid token the heatmap's anchor is NaN and, with the residual, so is the
+    keypose: the policy raises (the node reports INFERENCE_FAILED) instead of answering it."""
+    from bi3d.policy.torch_policy import NonFiniteKeyposeError
+
+    cfg = _with_anchors()
+    cfg = dataclasses.replace(
+        cfg, denoiser=dataclasses.replace(cfg.denoiser, anchor_residual=True),
+        diffusion=dataclasses.replace(cfg.diffusion, prediction="sample"))
+    policy = Bi3DPolicy(cfg)
+    policy.fit_stats(tiny_samples)
+    obs = tiny_samples[0][0]
+    assert all(np.isfinite(p.position).all() for p in policy.predict(obs).poses)
+    blind = dataclasses.replace(obs, cameras=[
+        dataclasses.replace(c, depth=np.zeros_like(c.depth)) for c in obs.cameras])
+    with pytest.raises(NonFiniteKeyposeError, match=r"non-finite keypose .* step 0 .*scene bounds"):
+        policy.predict(blind)

@@ -30,6 +30,10 @@ from bi3d.policy.language import LanguageEncoder, make_language_encoder
 from bi3d.types import BimanualKeyposeData, ObservationData, Pose
 
 
+class NonFiniteKeyposeError(ValueError):
+    """The model's answer to an observation is not a finite pose."""
+
+
 class TorchPolicy(Policy):
     """A ``Policy`` whose ``model`` is one ``nn.Module`` and whose ``cfg`` is a config
     dataclass; subclasses build both in ``__init__`` and set ``config_type``."""
@@ -82,7 +86,18 @@ class TorchPolicy(Policy):
                  ignore: np.ndarray) -> list[BimanualKeyposeData]:
         """Keyposes from the model arms' predictions: ``pos`` (B, A, 3) world m,
         ``quat_xyzw`` (B, A, 4), ``opened`` and ``ignore`` (B, A) bool, A the model's arms
-        (``cfg.arm_indices``). A single-arm policy leaves the other arm where it is."""
+        (``cfg.arm_indices``). A single-arm policy leaves the other arm where it is.
+
+        Raises ``NonFiniteKeyposeError`` rather than answer a NaN or inf pose, which a planner
+        downstream could only refuse without saying why."""
+        finite = np.isfinite(pos).all(axis=(1, 2)) & np.isfinite(quat_xyzw).all(axis=(1, 2))
+        if not finite.all():
+            b = int(np.flatnonzero(~finite)[0])
+            raise NonFiniteKeyposeError(
+                f"the model answered a non-finite keypose for episode "
+                f"{observations[b].episode_id!r} step {observations[b].step} (positions "
+                f"{pos[b].tolist()}): an observation whose depth puts no point inside the "
+                f"policy's scene bounds does this")
         results = []
         for b, obs in enumerate(observations):
             poses = [Pose(p.position.copy(), p.orientation_xyzw.copy()) for p in obs.ee_poses]
