@@ -135,3 +135,15 @@ def test_missing_ids_cameras_and_malformed_read_fields_are_refused(sample):
     msg = observation_msg(sample)
     msg.cameras[0].rgb.encoding = "bgr8"
     assert "bgr8" in _refused(msg, InputCheck.MALFORMED).text
+
+
+def test_an_observation_with_no_depth_return_in_any_read_camera_is_refused(sample):
+    msg = observation_msg(sample)
+    blind = np.zeros((SIZE, SIZE), dtype="<f4")  # 0: "no return" everywhere
+    for cam in msg.cameras:
+        if cam.name in CAMERAS[1:]:
+            cam.depth = _image(blind, "32FC1", optical_frame(cam.name))
+    assert isinstance(_read(msg), ObservationData)  # one camera still sees the scene
+    msg.cameras[[c.name for c in msg.cameras].index(CAMERAS[0])].depth = _image(
+        blind, "32FC1", optical_frame(CAMERAS[0]))
+    assert "no depth return in cameras" in _refused(msg, InputCheck.UNUSABLE).text

@@ -3,7 +3,8 @@
 The policy server reports the problems as BAD_OBSERVATION instead of failing inside the
 model: an observation without an episode id, framed outside ``world`` or with images
 outside their camera's optical frame, a missing camera, images smaller than the model input
-or not square, rgb/depth sizes that differ, depth outside the cameras' near/far range.
+or not square, rgb/depth sizes that differ, depth outside the cameras' near/far range, or
+no depth return (every pixel 0) in any of the policy's cameras.
 
 Only what the policy reads is decoded and checked (its cameras, the end-effector poses and
 gripper states, the instruction): a malformed scene object, joint state or unused camera
@@ -76,6 +77,10 @@ def observation_problems(
                 f"camera {name}: image is {w}x{h}; the policy needs square images of at least "
                 f"{input_size}x{input_size}"
             )
+    read = [by_name[name] for name in cameras if name in by_name]
+    if read and not any(np.any(frame.depth != 0) for frame in read):
+        problems.append(f"no depth return in cameras {[f.name for f in read]}: every pixel is "
+                        "0, so the policy has no scene to act on")
     for i, pose in enumerate(obs.ee_poses):
         if not (np.all(np.isfinite(pose.position)) and np.all(np.isfinite(pose.orientation_xyzw))):
             problems.append(f"{('left', 'right')[i]} end-effector pose is not finite")
