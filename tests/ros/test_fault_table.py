@@ -283,6 +283,13 @@ def _depth_value(value: float, camera: int = 0, pixels: int = 1) -> Callable[[Ob
     return change
 
 
+def _blind(msg: Observation) -> None:
+    """Every camera's depth 0 everywhere: "no return", so no scene point at all."""
+    for view in msg.cameras:
+        depth = np.zeros_like(conv.depth_from_msg(view.depth))
+        view.depth = conv.depth_to_msg(depth, 0.0, view.depth.header.frame_id)
+
+
 def _two_fronts(msg: Observation) -> None:
     """The second view renamed front, framed as front (so only the name is wrong)."""
     view = msg.cameras[1]
@@ -323,6 +330,7 @@ POLICY_CASES = [
     Case("one depth pixel inf", BAD, InputCheck.DEPTH_OUT_OF_RANGE,
          _depth_value(float("inf"), 1)),
     Case("one depth pixel -0.5 m", BAD, InputCheck.DEPTH_OUT_OF_RANGE, _depth_value(-0.5, 2)),
+    Case("no depth return in any camera", BAD, InputCheck.UNUSABLE, _blind),
     Case("camera_info framed another camera's", BAD, InputCheck.WRONG_FRAME,
          _set("cameras.0.info.header.frame_id", "left_shoulder_optical")),
     Case("depth framed empty", BAD, InputCheck.WRONG_FRAME,
