@@ -96,8 +96,8 @@ class TorchPolicy(Policy):
             raise NonFiniteKeyposeError(
                 f"the model answered a non-finite keypose for episode "
                 f"{observations[b].episode_id!r} step {observations[b].step} (positions "
-                f"{pos[b].tolist()}): an observation whose depth puts no point inside the "
-                f"policy's scene bounds does this")
+                f"{pos[b].tolist()}); one known cause: an observation whose depth puts no "
+                f"point inside the policy's scene bounds")
         results = []
         for b, obs in enumerate(observations):
             poses = [Pose(p.position.copy(), p.orientation_xyzw.copy()) for p in obs.ee_poses]
