@@ -156,6 +156,32 @@ def test_init_from_may_switch_on_the_proprioception_history(tiny_samples, tmp_pa
         Bi3DPolicy(wider).grow_from(base_path)
 
 
+def test_init_from_may_change_the_anchor_radius_but_not_the_anchors(tiny_samples, tmp_path):
+    """The anchor radius adds no weights: a second stage (and a plain load) may read the
+    anchor out within another radius; switching the anchors themselves off is refused."""
+    from bi3d.policy.interface import CheckpointError
+
+    def anchored(radius: float) -> PolicyConfig:
+        cfg = tiny_config()
+        cfg.training.heatmap_loss_weight = 1.0
+        cfg.denoiser.heatmap_anchors = True
+        cfg.denoiser.heatmap_anchor_radius = radius
+        return cfg
+
+    first = Bi3DPolicy(anchored(0.0))
+    train(first, tiny_samples, tmp_path / "first", iterations=1, progress=False)
+    base_path = tmp_path / "first" / "checkpoint_last.pt"
+    second = Bi3DPolicy(anchored(0.05))
+    train(second, tiny_samples, tmp_path / "second", iterations=1, progress=False,
+          init_from=base_path)
+    assert second.cfg.denoiser.heatmap_anchor_radius == 0.05
+    Bi3DPolicy(anchored(0.1)).load_weights(base_path)
+    unanchored = anchored(0.0)
+    unanchored.denoiser.heatmap_anchors = False
+    with pytest.raises(CheckpointError, match="heatmap_anchors"):
+        Bi3DPolicy(unanchored).load_weights(base_path)
+
+
 def test_cli_init_from_refuses_another_architecture(tiny_samples, tmp_path):
     cfg = tiny_config()
     train(Bi3DPolicy(cfg), tiny_samples, tmp_path / "first", iterations=1, progress=False)

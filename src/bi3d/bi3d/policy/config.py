@@ -106,6 +106,9 @@ MAX_PROPRIO_HISTORY = 10  # observations; a keypose episode is 25 at most
 MAX_CANDIDATES = 64  # keypose pairs per observation at inference
 # Diffusion settings that only inference reads: a checkpoint loads whatever they are.
 INFERENCE_ONLY_DIFFUSION = ("sampler", "sampler_steps", "candidates")
+# Denoiser settings that add no weights and change only how the anchor is read out: a
+# checkpoint loads (and a second stage starts, ``--init-from``) whatever they are.
+WEIGHTLESS_DENOISER = ("heatmap_anchor_radius",)
 
 
 @dataclass
@@ -401,8 +404,9 @@ class PolicyConfig:
         return from_sections(cls, data, sections)
 
     def architecture_dict(self) -> dict[str, Any]:
-        """The part that must match for weights to be loadable (training knobs excluded,
-        but for whether the keypose heatmap's head exists: a loss weight above 0 adds it)."""
+        """The part that must match for weights to be loadable (training knobs, inference
+        settings and weightless denoiser settings excluded, but for whether the keypose
+        heatmap's head exists: a loss weight above 0 adds it)."""
         d = self.to_dict()
         d["heatmap_head"] = d.pop("training")["heatmap_loss_weight"] > 0
         d["diffusion"] = {
@@ -412,6 +416,9 @@ class PolicyConfig:
             k: v
             for k, v in d["vision"].items()
             if k not in ("bf16_backbone", "cache_frozen_features")
+        }
+        d["denoiser"] = {
+            k: v for k, v in d["denoiser"].items() if k not in WEIGHTLESS_DENOISER
         }
         return d
 
