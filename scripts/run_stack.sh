@@ -45,6 +45,8 @@ if [[ -z "$TASKS" ]]; then  # the tasks the checkpoint was trained on
   TASKS="$(python -m bi3d.policy.checkpoint_info --tasks "$CHECKPOINT")"
 fi
 IMAGE_SIZE="$(python -m bi3d.policy.checkpoint_info --image-size "$CHECKPOINT")"
+# The simulator renders only the views the policy reads (the bags record those).
+CAMERAS="$(python -m bi3d.policy.checkpoint_info --cameras "$CHECKPOINT")"
 
 pids=()
 stop_all() {  # SIGINT to each node's process group (ros2 run does not forward it), then
@@ -74,7 +76,7 @@ start() {  # start NAME [ros args]: one node in its own process group, log in $O
 
 echo "[run_stack] $OUT  (ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE})"
 start recorder -p output_dir:="$OUT/bags" -p "metadata:=[checkpoint=$CHECKPOINT]"
-start sim_bridge -p image_size:="$IMAGE_SIZE" -p step_limit:="$STEP_LIMIT" -p recorder_node:=recorder
+start sim_bridge -p image_size:="$IMAGE_SIZE" -p cameras:="$CAMERAS" -p step_limit:="$STEP_LIMIT" -p recorder_node:=recorder
 start planner
 start policy -p checkpoint:="$CHECKPOINT"
 

@@ -2,6 +2,10 @@
 
 python -m bi3d.policy.checkpoint_info --tasks CKPT        # "lift_ball push_box ..."
 python -m bi3d.policy.checkpoint_info --image-size CKPT   # "128"
+python -m bi3d.policy.checkpoint_info --cameras CKPT      # "[front,left_wrist,right_wrist]"
+
+``--cameras`` prints a ROS parameter value (``-p cameras:=...``), so that a simulator
+renders only the views the policy reads.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--tasks", action="store_true", help="tasks it was trained on")
     what.add_argument("--image-size", action="store_true", help="camera image side it reads")
+    what.add_argument("--cameras", action="store_true",
+                      help="cameras it reads, as a ROS string-array parameter value")
     parser.add_argument("checkpoint")
     args = parser.parse_args(argv)
     try:
@@ -35,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             return 1
         print(" ".join(tasks))
+    elif args.cameras:  # every bi3d policy config has a vision section
+        print("[" + ",".join(ckpt["config"]["vision"]["cameras"]) + "]")
     else:
         print(ckpt["config"]["vision"]["image_size"])
     return 0
