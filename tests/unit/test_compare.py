@@ -4,15 +4,25 @@ import json
 
 import pytest
 
-from bi3d.eval.compare import comparison_markdown, curve_x, load_model, main
+from bi3d.eval.compare import (
+    PairedEpisodes,
+    comparison_markdown,
+    curve_x,
+    load_model,
+    main,
+    paired_episodes,
+)
 from bi3d.eval.learning_curve import curve_points
 
 
-def _closed_loop(path, rates):
+def _closed_loop(path, rates, solved=None):
+    """A results.json; ``solved``: {(task, variation, seed): success} for its episodes."""
     path.mkdir(parents=True)
     summary = {"tasks": {t: {"success_rate": r} for t, r in rates.items()},
                "average_success_rate": sum(rates.values()) / len(rates), "episodes": 8}
-    (path / "results.json").write_text(json.dumps({"summary": summary}))
+    episodes = [{"task": t, "variation": v, "seed": s, "success": ok, "steps": 3}
+                for (t, v, s), ok in (solved or {}).items()]
+    (path / "results.json").write_text(json.dumps({"summary": summary, "episodes": episodes}))
     return path
 
 
@@ -72,3 +82,32 @@ def test_cli_refuses_unpaired_or_missing_reports(tmp_path, capsys, extra):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "--offline given 1 times for 2 --model" in err if extra else "missing" in err
+
+
+def test_episodes_pair_by_task_variation_and_seed_with_an_exact_mcnemar_p(tmp_path):
+    first = {("a", 0, s): s < 6 for s in range(10)}  # seeds 0-5 solved
+    second = {("a", 0, s): s >= 4 for s in range(10)}  # seeds 4-9 solved
+    second[("a", 1, 0)] = True  # an episode only the second ran: not paired
+    a = load_model("A", _closed_loop(tmp_path / "a", {"a": 0.6}, first))
+    b = load_model("B", _closed_loop(tmp_path / "b", {"a": 0.6}, second))
+    pair = paired_episodes(a, b)
+    assert pair == PairedEpisodes(both=2, first_only=4, second_only=4, neither=0)
+    assert pair.episodes == 10 and pair.mcnemar_p == pytest.approx(1.0)
+    # 8 discordant episodes all one way: p = 2 / 2**8.
+    lopsided = PairedEpisodes(both=0, first_only=8, second_only=0, neither=2)
+    assert lopsided.mcnemar_p == pytest.approx(2 / 256)
+    assert PairedEpisodes(3, 0, 0, 1).mcnemar_p == 1.0
+    tiny = load_model("T", _closed_loop(tmp_path / "t", {"a": 0.0},
+                                        {k: False for k in first}))
+    assert "| T | 10 | 0 | 6 | 0 | 4 | 0.031 |" in comparison_markdown([a, tiny], "t", "c")
+    text = comparison_markdown([a, b], "t", "cmd")
+    assert "### Per episode, against A" in text
+    assert "| B | 10 | 2 | 4 | 4 | 0 | 1.000 |" in text
+
+
+def test_reports_without_common_episodes_are_not_paired(tmp_path):
+    a = load_model("A", _closed_loop(tmp_path / "a", {"a": 1.0}, {("a", 0, 1): True}))
+    b = load_model("B", _closed_loop(tmp_path / "b", {"a": 1.0}, {("a", 0, 2): True}))
+    old = load_model("C", _closed_loop(tmp_path / "c", {"a": 1.0}))  # no episodes recorded
+    assert paired_episodes(a, b) is None and paired_episodes(a, old) is None
+    assert "Per episode" not in comparison_markdown([a, b, old], "t", "cmd")

@@ -13,6 +13,12 @@ pictures only put measured reports next to each other, and every cell says which
 Writes ``comparison.md``, ``success_by_task.png`` and, with curves, ``learning_curves.png``
 (average closed-loop success against training epochs when ``--dataset-samples`` says how
 many samples an epoch has, else against training samples seen).
+
+Where two reports ran the same episodes (task, variation, seed), ``comparison.md`` also
+pairs them, each model against the first: episodes solved by both, by one only, by
+neither, and the exact McNemar test's two-sided p-value on the episodes they disagree on.
+Paired on the same seeds, a difference of a few points can be told from noise that two
+unpaired averages of 325 episodes (about 4 points of standard error) cannot.
 """
 
 from __future__ import annotations
@@ -21,8 +27,11 @@ import argparse
 import json
 import shlex
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+
+# An episode of the protocol: (task, variation, seed).
+EpisodeKey = tuple[str, int, int]
 
 
 @dataclass(frozen=True)
@@ -33,6 +42,8 @@ class ModelReports:
     closed_loop: dict  # results.json "summary": {"tasks": {t: {"success_rate"}}, ...}
     offline: dict | None = None  # offline.json "summary"
     curve: list[dict] | None = None  # learning_curve.json "points"
+    # results.json "episodes": success per (task, variation, seed); empty for old reports
+    solved: dict[EpisodeKey, bool] = field(default_factory=dict)
 
 
 def read_json(path: Path, what: str) -> dict:
@@ -50,7 +61,65 @@ def load_model(label: str, closed_loop: Path, offline: Path | None = None,
     pts = None if curve is None else read_json(
         curve / "learning_curve.json", "bi3d_learning_curve report (learning_curve.json)"
     )["points"]
-    return ModelReports(label, cl["summary"], off, pts)
+    solved = {(e["task"], int(e["variation"]), int(e["seed"])): bool(e["success"])
+              for e in cl.get("episodes", [])}
+    return ModelReports(label, cl["summary"], off, pts, solved)
+
+
+@dataclass(frozen=True)
+class PairedEpisodes:
+    """Two models on the episodes both ran: how many each solved, alone or together."""
+
+    both: int
+    first_only: int
+    second_only: int
+    neither: int
+
+    @property
+    def episodes(self) -> int:
+        return self.both + self.first_only + self.second_only + self.neither
+
+    @property
+    def mcnemar_p(self) -> float:
+        """Exact McNemar test: two-sided binomial p of the discordant episodes at 1/2."""
+        from scipy.stats import binomtest
+
+        discordant = self.first_only + self.second_only
+        return 1.0 if discordant == 0 else float(binomtest(self.first_only, discordant).pvalue)
+
+
+def paired_episodes(first: ModelReports, second: ModelReports) -> PairedEpisodes | None:
+    """The two models on the episodes both reports hold, or None when they share none."""
+    common = first.solved.keys() & second.solved.keys()
+    if not common:
+        return None
+    a = [first.solved[k] for k in common]
+    b = [second.solved[k] for k in common]
+    pairs = list(zip(a, b, strict=True))
+    return PairedEpisodes(both=pairs.count((True, True)), first_only=pairs.count((True, False)),
+                          second_only=pairs.count((False, True)),
+                          neither=pairs.count((False, False)))
+
+
+def _p_value(p: float) -> str:
+    return f"{p:.3f}" if p >= 1e-3 else f"{p:.1e}"
+
+
+def paired_markdown(models: list[ModelReports]) -> str:
+    """Each model against the first on their common episodes; "" when none pair."""
+    rows = []
+    for other in models[1:]:
+        pair = paired_episodes(models[0], other)
+        if pair is not None:
+            rows.append(f"| {other.label} | {pair.episodes} | {pair.both} | {pair.first_only} | "
+                        f"{pair.second_only} | {pair.neither} | {_p_value(pair.mcnemar_p)} |")
+    if not rows:
+        return ""
+    first = models[0].label
+    return "\n".join([
+        f"### Per episode, against {first}", "",
+        f"| model | common episodes | both solved | {first} only | this only | neither | "
+        "McNemar p (exact) |", "|---|---:|---:|---:|---:|---:|---:|", *rows, ""])
 
 
 def _pct(value: float | None, digits: int = 0) -> str:
@@ -87,7 +156,11 @@ def comparison_markdown(models: list[ModelReports], title: str, command: str) ->
         cells += [f"**{c}**" for c in offline_cells(m.offline["overall"])]
     lines.append("| **average** | " + " | ".join(cells) + " |")
     episodes = ", ".join(f"{m.label} {m.closed_loop['episodes']}" for m in models)
-    lines += ["", f"Closed-loop episodes: {episodes}.", "", f"`{command}`", ""]
+    lines += ["", f"Closed-loop episodes: {episodes}.", ""]
+    paired = paired_markdown(models)
+    if paired:
+        lines += [paired]
+    lines += [f"`{command}`", ""]
     return "\n".join(lines)
 
 
