@@ -93,9 +93,7 @@ def paired_episodes(first: ModelReports, second: ModelReports) -> PairedEpisodes
     common = first.solved.keys() & second.solved.keys()
     if not common:
         return None
-    a = [first.solved[k] for k in common]
-    b = [second.solved[k] for k in common]
-    pairs = list(zip(a, b, strict=True))
+    pairs = [(first.solved[k], second.solved[k]) for k in common]
     return PairedEpisodes(both=pairs.count((True, True)), first_only=pairs.count((True, False)),
                           second_only=pairs.count((False, True)),
                           neither=pairs.count((False, False)))
