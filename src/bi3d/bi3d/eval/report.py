@@ -98,7 +98,8 @@ def write_report(results: list[EpisodeResult], out_dir: Path | str, title: str,
     ax.set_ylim(0, 105)
     ax.set_ylabel("success (%)")
     ax.set_title(title)
-    ax.legend(loc="lower right", fontsize="small")
+    # Beside the axes: inside, the legend hid the bars of the last tasks.
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     plt.setp(ax.get_xticklabels(), rotation=30, ha="right")
     fig.tight_layout()
     fig.savefig(out / "success.png", dpi=120)
